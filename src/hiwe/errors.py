@@ -1,0 +1,110 @@
+"""One exception hierarchy; every error names the stage it belongs to.
+
+An episode that raises a :class:`HiWEError` ends with ``failed_stage = err.stage`` and
+``failure_reason = str(err)``; nothing else is caught broadly.
+"""
+
+from __future__ import annotations
+
+from hiwe.types import Stage
+
+
+class HiWEError(Exception):
+    """Base class. ``stage`` is the pipeline stage the error belongs to (None for configuration errors)."""
+
+    stage: Stage | None = None
+
+
+class ConfigError(HiWEError, ValueError):
+    """A bad option, an unknown name, a missing optional dependency."""
+
+
+class UnknownNameError(ConfigError, KeyError):
+    """An unknown task/backend name; the message lists the valid ones."""
+
+    def __init__(self, kind: str, name: str, valid: list[str]) -> None:
+        super().__init__(f"unknown {kind} {name!r}; valid: {', '.join(sorted(valid))}")
+        self.kind, self.name, self.valid = kind, name, sorted(valid)
+
+    def __str__(self) -> str:  # KeyError would repr() the message
+        return self.args[0]
+
+
+class MissingDependencyError(ConfigError, ImportError):
+    """An optional dependency is not installed; the message holds the install command."""
+
+
+class ObservationError(HiWEError):
+    """A camera frame is malformed (wrong size, dtype) or missing."""
+
+    stage = Stage.OBSERVE
+
+
+class PointingError(HiWEError):
+    """The pointer returned nothing usable."""
+
+    stage = Stage.POINT
+
+
+class PointParseError(PointingError):
+    """A pointer answer could not be parsed into named points."""
+
+
+class LiftingError(HiWEError):
+    """Points could not be lifted to 3D (e.g. no valid depth under any point of an object)."""
+
+    stage = Stage.LIFT
+
+
+class PlanningError(HiWEError):
+    """The planner produced no valid plan."""
+
+    stage = Stage.PLAN
+
+
+class PlanParseError(PlanningError):
+    """The plan text is not in the plan protocol (syntax)."""
+
+
+class PlanValidationError(PlanningError):
+    """The plan parses but breaks a rule (too many waypoints, non-finite number, outside the workspace...)."""
+
+
+class TooManyWaypointsError(PlanValidationError):
+    """More than the allowed number of waypoints (20)."""
+
+
+class NonFiniteValueError(PlanValidationError):
+    """A NaN or infinite number in a plan."""
+
+
+class OutOfWorkspaceError(PlanValidationError):
+    """A waypoint lies outside the workspace box."""
+
+
+class UnknownCommandError(PlanParseError):
+    """A step that is neither a known gripper command nor a move."""
+
+
+class GraspError(HiWEError):
+    """No acceptable grasp was found."""
+
+    stage = Stage.GRASP
+
+
+class MotionError(HiWEError):
+    """Motion generation or execution failed."""
+
+    stage = Stage.MOTION
+
+
+class IKError(MotionError):
+    """No inverse-kinematics solution (unreachable pose)."""
+
+
+class MotionPlanningError(MotionError):
+    """No collision-free path was found (or start/goal in collision)."""
+
+
+class ExecutionError(MotionError):
+    """The arm did not track the path (stalled, blocked, diverged)."""
