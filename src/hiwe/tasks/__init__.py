@@ -1,0 +1,10 @@
+"""Tasks: the registry of benchmark tasks (lazily imported)."""
+
+from hiwe.registry import Registry
+
+TASKS = Registry("task")
+TASKS.add("pick_and_lift", "hiwe.tasks.pick_and_lift:PickAndLift")
+TASKS.add("put_block", "hiwe.tasks.put_block:PutBlock")
+TASKS.add("push_block", "hiwe.tasks.put_block:PushBlock")
+
+__all__ = ["TASKS"]

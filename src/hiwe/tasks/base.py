@@ -1,0 +1,132 @@
+"""The task contract: a few hooks, as in ManiSkill / RLBench.
+
+A task
+
+- adds its objects to the world (:meth:`Task.build`), each object an *entity* with a name ("red block",
+  "target") that the oracle pointer, the segmentation and the scene description all use;
+- places them for an episode from the episode's random generator (:meth:`Task.initialize_episode`);
+- samples its instruction (:meth:`Task.sample_instruction`);
+- judges the outcome from simulator state (:meth:`Task.evaluate`).
+
+``relevant_objects`` are the entities an ideal pointer should point at; only the *oracle* pointer reads them
+(privileged information, named as such).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import mujoco
+import numpy as np
+
+from hiwe.geometry.rotations import yaw_quat
+from hiwe.sim.world import World, WorldBuilder
+
+
+@dataclass(frozen=True)
+class BoxObject:
+    """A box-shaped entity. Sizes are full edge lengths in metres; mass in kg; rgba in [0, 1]."""
+
+    name: str
+    size: tuple[float, float, float]
+    rgba: tuple[float, float, float, float]
+    mass: float = 0.1
+    free: bool = True
+    collides: bool = True
+    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+
+
+class Task:
+    """Base class. Subclasses set the class attributes and implement the hooks.
+
+    Class attributes:
+        name: registry name.
+        instructions: every instruction variant (``{color}`` is filled per episode where present).
+        relevant_objects: entities an ideal pointer points at (read by the oracle pointer only).
+    """
+
+    name: ClassVar[str] = ""
+    instructions: ClassVar[tuple[str, ...]] = ()
+    relevant_objects: ClassVar[tuple[str, ...]] = ()
+
+    def build(self, builder: WorldBuilder) -> None:
+        """Add the task's bodies to the world spec (poses are set per episode)."""
+        raise NotImplementedError
+
+    def initialize_episode(self, world: World, rng: np.random.Generator) -> None:
+        """Place the objects for an episode; called after the robot is reset."""
+        raise NotImplementedError
+
+    def evaluate(self, world: World) -> dict:
+        """Judge the current state: ``{"success": bool, "reason": str, ...}`` (reason says what failed)."""
+        raise NotImplementedError
+
+    def sample_instruction(self, rng: np.random.Generator) -> str:
+        """One of :attr:`instructions`, chosen by ``rng``."""
+        return str(self.instructions[int(rng.integers(len(self.instructions)))])
+
+    # --- helpers for subclasses ---------------------------------------------------------------------------
+    @staticmethod
+    def add_box(builder: WorldBuilder, obj: BoxObject) -> None:
+        """Add a box entity: a free body (dynamic) or a mocap body (static, placed per episode)."""
+        body = builder.add_body(obj.name, pos=[0.4, 0.0, obj.size[2] / 2], mocap=not obj.free)
+        if obj.free:
+            body.add_freejoint(name=f"obj/{obj.name}/free")
+        geom = body.add_geom(
+            name=f"obj/{obj.name}/geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=[s / 2 for s in obj.size],
+            rgba=list(obj.rgba), mass=obj.mass, friction=list(obj.friction), condim=4 if obj.free else 3,
+        )
+        if not obj.collides:
+            geom.contype = 0
+            geom.conaffinity = 0
+
+    @staticmethod
+    def place(world: World, entity: str, pos: np.ndarray, yaw: float = 0.0) -> None:
+        """Put entity ``entity``'s (first) body at ``pos`` (world, metres) with ``yaw`` (radians about z)."""
+        m, d = world.model, world.data
+        body = m.body(f"obj/{entity}/0")
+        quat = yaw_quat(yaw)
+        if body.mocapid[0] >= 0:
+            d.mocap_pos[body.mocapid[0]] = pos
+            d.mocap_quat[body.mocapid[0]] = quat
+        else:
+            j = m.body_jntadr[body.id]
+            a, v = m.jnt_qposadr[j], m.jnt_dofadr[j]
+            d.qpos[a : a + 3] = pos
+            d.qpos[a + 3 : a + 7] = quat
+            d.qvel[v : v + 6] = 0.0
+
+    @staticmethod
+    def pose_of(world: World, entity: str) -> tuple[np.ndarray, np.ndarray]:
+        """(position (3,), rotation (3, 3)) of entity ``entity``'s first body, world frame."""
+        bid = world.model.body(f"obj/{entity}/0").id
+        return world.data.xpos[bid].copy(), world.data.xmat[bid].reshape(3, 3).copy()
+
+    @staticmethod
+    def settle(world: World, steps: int = 200) -> None:
+        """Let the placed objects settle (arm held at its set-point)."""
+        mujoco.mj_forward(world.model, world.data)
+        world.step(steps)
+
+    @staticmethod
+    def sample_positions(
+        rng: np.random.Generator, n: int, low: tuple[float, float], high: tuple[float, float], min_distance: float,
+        max_tries: int = 1000,
+    ) -> np.ndarray:
+        """``n`` xy positions uniform in the box [low, high] (metres) with pairwise distance >= min_distance."""
+        out: list[np.ndarray] = []
+        for _ in range(max_tries):
+            p = rng.uniform(low, high)
+            if all(np.linalg.norm(p - q) >= min_distance for q in out):
+                out.append(p)
+                if len(out) == n:
+                    return np.array(out)
+        raise RuntimeError(f"could not place {n} objects {min_distance} m apart in {low}..{high}")
+
+
+def footprint_contains(center: np.ndarray, R: np.ndarray, half: tuple[float, float], p: np.ndarray,
+                       margin: float = 0.0) -> bool:
+    """True when the xy of ``p`` lies in the rotated rectangle (centre, rotation R, half sizes) grown by margin."""
+    local = R.T @ (np.asarray(p, dtype=float) - np.asarray(center, dtype=float))
+    return bool(abs(local[0]) <= half[0] + margin and abs(local[1]) <= half[1] + margin)

@@ -1,0 +1,131 @@
+"""Put_block (MA ``slide_block_to_target``, block graspable) and Push_block (stock ``slide_block_to_target``)."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from hiwe.geometry.rotations import rot_about
+from hiwe.sim.world import World, WorldBuilder
+from hiwe.tasks.base import BoxObject, Task, footprint_contains
+from hiwe.tasks.colors import rgba
+
+_INSTRUCTIONS = (
+    "slide the block to target",
+    "slide the block onto the target",
+    "push the block until it is sitting on top of the target",
+    "slide the block towards the green target",
+    "cover the target with the block by pushing the block in its direction",
+)
+
+
+class PutBlock(Task):
+    """Put the red block on the green target.
+
+    **Task Description**
+        A red cube (6.08 cm, 0.448 kg, graspable) and a flat green target patch (17.28 x 17.28 cm, static, no
+        collision, 1 mm thick) lie on the table; the block must end up resting on the target. Manipulate-Anything's
+        version, in which the block may be picked and placed.
+
+    **Randomizations**
+        The task root (RLBench: sampled on the workspace plane) is drawn uniformly in x 0.36..0.44 m,
+        y -0.08..0.08 m of the robot base frame, with yaw U(-180, 180) deg (the spec's +-180). Block at
+        (0.025, -0.025) and target at (0.025, 0.15) in the root frame, as in RLBench; block yaw = root yaw. The
+        root-position range is our choice, keeping every placement within top-down reach of the Panda.
+
+    **Success Conditions**
+        RLBench's frustum detector (17 x 17 cm at the patch, 1 x 1 cm at 1 cm height) fires when part of the block
+        lies in it. We check: the block's centre lies over the patch (in the target frame, |x|, |y| <= half the
+        patch), its bottom is within 1 cm of the table, and it is not held (no finger touches it).
+    """
+
+    name: ClassVar[str] = "put_block"
+    instructions: ClassVar[tuple[str, ...]] = _INSTRUCTIONS
+    relevant_objects: ClassVar[tuple[str, ...]] = ("block", "target")
+    BLOCK = 0.0608
+    MASS = 0.448
+    TARGET = 0.1728
+    BLOCK_LOCAL = (0.025, -0.025)
+    TARGET_LOCAL = (0.025, 0.15)
+
+    def build(self, builder: WorldBuilder) -> None:
+        self.add_box(builder, BoxObject("block", (self.BLOCK,) * 3, rgba("red"), mass=self.MASS))
+        self.add_box(builder, BoxObject("target", (self.TARGET, self.TARGET, 0.001), rgba("green"), free=False,
+                                        collides=False))
+
+    def initialize_episode(self, world: World, rng: np.random.Generator) -> None:
+        root = np.array([rng.uniform(0.36, 0.44), rng.uniform(-0.08, 0.08), 0.0])
+        yaw = rng.uniform(-np.pi, np.pi)
+        R = rot_about(np.array([0.0, 0.0, 1.0]), yaw)
+        block = root + R @ np.array([*self.BLOCK_LOCAL, self.BLOCK / 2])
+        target = root + R @ np.array([*self.TARGET_LOCAL, 0.0005])
+        self.place(world, "block", block, yaw)
+        self.place(world, "target", target, yaw)
+        self.settle(world)
+
+    def _held(self, world: World) -> bool:
+        d, m = world.data, world.model
+        bid = m.body("obj/block/0").id
+        for c in d.contact[: d.ncon]:
+            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+            if bid in (b1, b2) and (world.geom_entity[c.geom1] == 1 or world.geom_entity[c.geom2] == 1):
+                return True
+        return False
+
+    def evaluate(self, world: World) -> dict:
+        p, _ = self.pose_of(world, "block")
+        t, Rt = self.pose_of(world, "target")
+        over = footprint_contains(t, Rt, (self.TARGET / 2, self.TARGET / 2), p)
+        bottom = p[2] - self.BLOCK / 2
+        resting = bottom < 0.01
+        held = self._held(world)
+        ok = over and resting and not held
+        reasons = []
+        if not over:
+            reasons.append(f"block centre {np.linalg.norm(p[:2] - t[:2]) * 100:.1f} cm from the target, not over it")
+        if not resting:
+            reasons.append(f"block bottom {bottom * 100:.1f} cm above the table")
+        if held:
+            reasons.append("block still held")
+        return {"success": bool(ok), "distance_m": float(np.linalg.norm(p[:2] - t[:2])), "reason": "; ".join(reasons)}
+
+
+class PushBlock(PutBlock):
+    """Slide the block onto the target (RLBench's stock ``slide_block_to_target``).
+
+    **Task Description**
+        A red cube (5.63 cm, 0.356 kg; in RLBench not registered as graspable, so it is meant to be pushed) and a
+        10 x 10 cm green target patch. The block must end on the target.
+
+    **Randomizations**
+        As Put_block: root in x 0.36..0.44 m, y -0.08..0.08 m, yaw U(-180, 180) deg; block at (0.025, -0.025),
+        target at (0.025, 0.15) in the root frame.
+
+    **Success Conditions**
+        RLBench's detector is a 1 x 1 cm sensor at the target centre that fires when part of the block is in it:
+        the block's footprint (grown by 5 mm) covers the target centre, its bottom is within 1 cm of the table,
+        and it is not held.
+    """
+
+    name: ClassVar[str] = "push_block"
+    BLOCK = 0.0563
+    MASS = 0.356
+    TARGET = 0.10
+
+    def evaluate(self, world: World) -> dict:
+        p, Rb = self.pose_of(world, "block")
+        t, _ = self.pose_of(world, "target")
+        covers = footprint_contains(p, Rb, (self.BLOCK / 2, self.BLOCK / 2), t, margin=0.005)
+        bottom = p[2] - self.BLOCK / 2
+        resting = bottom < 0.01
+        held = self._held(world)
+        ok = covers and resting and not held
+        reasons = []
+        if not covers:
+            reasons.append(f"block does not cover the target centre ({np.linalg.norm(p[:2] - t[:2]) * 100:.1f} cm off)")
+        if not resting:
+            reasons.append(f"block bottom {bottom * 100:.1f} cm above the table")
+        if held:
+            reasons.append("block still held")
+        return {"success": bool(ok), "distance_m": float(np.linalg.norm(p[:2] - t[:2])), "reason": "; ".join(reasons)}
