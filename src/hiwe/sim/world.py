@@ -330,6 +330,14 @@ class World:
             segmentation=seg, id_to_name=dict(self.id_to_name),
         )
 
+    def render_rgb(self, camera: str = "front") -> np.ndarray:
+        """(H, W, 3) uint8 RGB only (for videos; no depth or segmentation pass)."""
+        r = self._get_renderer()
+        r.update_scene(self.data, camera=self.camera_ids[camera], scene_option=self._vopt)
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        return r.render().copy()
+
     def observe(self, instruction: str, cameras: tuple[str, ...] | None = None) -> Observation:
         """Render the configured cameras and package the robot state."""
         cams = cameras or self.config.cameras

@@ -1,0 +1,44 @@
+# hiwe — set-up and everyday commands. `make demo` and `make test` work on a fresh Debian machine.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+export MUJOCO_GL ?= egl
+SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+# Debian libraries MuJoCo needs for offscreen (software EGL) rendering.
+DEB_GL := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libglvnd0
+
+.PHONY: install sysdeps demo test test-fast lint bench clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[dev]'
+	touch $@
+
+install: sysdeps $(VENV)/.installed  ## Python packages into .venv (+ Debian GL libraries when missing)
+
+sysdeps:  ## install the offscreen-rendering libraries only when they are missing
+	@if ! ldconfig -p | grep -q 'libEGL_mesa.so.0' || ! ldconfig -p | grep -q 'libEGL.so.1'; then \
+		echo "installing Debian packages for offscreen rendering: $(DEB_GL)"; \
+		$(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $(DEB_GL); \
+	fi
+
+demo: install  ## one simulated episode on the offline default (oracle pointer, rules planner), video + picture
+	$(BIN)/hiwe run --task pick_and_lift --seed 0 --output_dir outputs/demo
+
+lint: install
+	$(BIN)/ruff check src tests benchmarks
+
+test: install lint  ## everything: lint + the whole test suite (slow tier included)
+	$(BIN)/python -m pytest -q -p no:cacheprovider
+
+test-fast: install  ## the fast tier only
+	$(BIN)/python -m pytest -q -m "not slow"
+
+bench: install  ## stage timings over 20 episodes -> BENCHMARKS.md
+	$(BIN)/python benchmarks/bench_pipeline.py --episodes 20 --write BENCHMARKS.md
+
+clean:
+	rm -rf outputs .pytest_cache

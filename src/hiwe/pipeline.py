@@ -1,0 +1,263 @@
+"""The HiWE agent: observe -> point -> lift -> plan -> grasp -> move -> evaluate, with per-stage timings.
+
+Each stage receives the previous stage's typed value only: the planner sees the scene description, HGM sees
+the fused RGB-D cloud and the object's lifted points, motion sees poses. A :class:`~hiwe.errors.HiWEError`
+raised by a stage ends the episode with that stage and its message recorded; nothing else is caught.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from hiwe.env import TaskEnv
+from hiwe.errors import HiWEError, PlanValidationError
+from hiwe.geometry.lifting import lift_scene
+from hiwe.geometry.rotations import gripper_rotation, pose, yaw_of
+from hiwe.grasping.hgm import HGM, HGMConfig
+from hiwe.perception import POINTERS
+from hiwe.types import (
+    EpisodeResult,
+    GripperCommand,
+    ObjectPoints2D,
+    Observation,
+    Plan,
+    SceneDescription,
+    Stage,
+    Waypoint,
+    Workspace,
+)
+
+
+@dataclass
+class PointerConfig:
+    """Which pointer, on which camera."""
+
+    backend: str = field(default="oracle", metadata={"help": "pointer backend (oracle = PRIVILEGED ground truth)"})
+    camera: str = field(default="front", metadata={"help": "camera to point on"})
+    n_points: int = field(default=5, metadata={"help": "points per object (oracle)"})
+
+
+@dataclass
+class PlannerConfig:
+    """Which planner (3DLLM backends come later; ``rules`` is a scripted non-LLM baseline)."""
+
+    backend: str = field(default="rules", metadata={"help": "planner backend (rules = scripted, non-LLM)"})
+    obstacles: bool = field(default=True, metadata={"help": "give the planner obstacle points"})
+
+
+@dataclass
+class MotionConfig:
+    """Motion generation and execution."""
+
+    max_joint_speed: float = field(default=1.0, metadata={"help": "rad/s"})
+    rrt_timeout_s: float = field(default=2.0, metadata={"help": "RRTConnect time limit per segment, s"})
+
+
+@dataclass
+class AgentConfig:
+    """The whole agent."""
+
+    pointer: PointerConfig = field(default_factory=PointerConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    hgm: HGMConfig = field(default_factory=HGMConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+
+
+class _Timer:
+    def __init__(self) -> None:
+        self.t: dict[str, float] = {}
+
+    @contextmanager
+    def __call__(self, key: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.t[key] = self.t.get(key, 0.0) + time.perf_counter() - t0
+
+
+def _object_colors(obs: Observation, pointed: ObjectPoints2D, name: str) -> np.ndarray | None:
+    frame = obs.cameras[pointed.camera]
+    uv = np.rint(pointed.points[name]).astype(int)
+    h, w = frame.depth.shape
+    ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    return frame.rgb[uv[ok, 1], uv[ok, 0]] if ok.any() else None
+
+
+class HiWEAgent:
+    """Runs HiWE episodes in a :class:`~hiwe.env.TaskEnv`.
+
+    Args:
+        config: the agent configuration (defaults: oracle pointer, rules planner — both offline).
+    """
+
+    def __init__(self, config: AgentConfig | None = None) -> None:
+        from hiwe.planning.base import make_planner
+
+        self.config = config or AgentConfig()
+        self.planner = make_planner(self.config.planner.backend)
+        self.hgm = HGM(self.config.hgm)
+        self._pointer_cls = POINTERS.get(self.config.pointer.backend)
+
+    def _make_pointer(self, env: TaskEnv):
+        cfg = self.config.pointer
+        if getattr(self._pointer_cls, "name", "") == "oracle":
+            # PRIVILEGED: the oracle is told which entities the task considers relevant.
+            return self._pointer_cls(env.task.relevant_objects, n_points=cfg.n_points)
+        return self._pointer_cls()
+
+    # --- the episode --------------------------------------------------------------------------------------
+    def run_episode(
+        self,
+        env: TaskEnv,
+        seed: int,
+        *,
+        instruction: str | None = None,
+        on_frame: Callable[[np.ndarray], None] | None = None,
+        frame_every: int = 25,
+    ) -> tuple[EpisodeResult, dict]:
+        """Reset ``env`` with ``seed`` and run one episode.
+
+        Args:
+            env: the task environment.
+            seed: episode seed (scene, planner and motion sampling).
+            instruction: overrides the task's sampled instruction (a user's own wording).
+            on_frame: receives a front-camera RGB frame every ``frame_every`` physics steps (video).
+
+        Returns:
+            (result, artefacts): artefacts hold the observation, pointer answer, scene and plan (may be partial).
+        """
+        sampled = env.reset(seed)
+        instruction = instruction or sampled
+        rng = np.random.default_rng(seed)
+        timer = _Timer()
+        art: dict = {}
+        failed_stage, reason = None, ""
+        sim_t0 = env.world.data.time
+        world = env.world
+
+        def frame_cb(w) -> None:
+            if on_frame is not None:
+                on_frame(w.render_rgb("front"))
+
+        try:
+            with timer(Stage.OBSERVE.value):
+                obs = world.observe(instruction)
+            art["observation"] = obs
+            if on_frame is not None:
+                on_frame(obs.cameras["front"].rgb if "front" in obs.cameras else world.render_rgb("front"))
+            with timer(Stage.POINT.value):
+                pointer = self._make_pointer(env)
+                pointed = pointer.point(obs.cameras[self.config.pointer.camera], instruction)
+            art["pointed"] = pointed
+            with timer(Stage.LIFT.value):
+                scene = lift_scene(obs, pointed, Workspace(), obstacles=self.config.planner.obstacles)
+            art["scene"] = scene
+            with timer(Stage.PLAN.value):
+                plan = self.planner.plan(scene, rng=rng)
+            art["plan"] = plan
+            with timer(Stage.GRASP.value):
+                plan, grasps = self._resolve_grasps(plan, scene, obs, pointed, rng)
+            art["grasps"] = grasps
+            art["executed_plan"] = plan
+            self._execute(plan, env, rng, timer, frame_cb, frame_every, art)
+        except HiWEError as e:
+            failed_stage = e.stage.value if e.stage is not None else "config"
+            reason = f"{type(e).__name__}: {e}"
+        with timer(Stage.EVALUATE.value):
+            ev = env.evaluate()
+        success = bool(ev.get("success", False)) and failed_stage is None
+        if failed_stage is None and not success:
+            reason = f"task check failed: {ev.get('reason', '')}"
+        info = {k: v for k, v in ev.items() if k != "success"}
+        if "pointed" in art:
+            info["pointer_answer"] = art["pointed"].raw_text
+        if "plan" in art:
+            info["plan_text"] = art["plan"].raw_text
+        if "grasps" in art:
+            info["grasps"] = [
+                {"object": g.object_name, "position": g.pose[:3, 3].round(4).tolist(),
+                 "approach": g.pose[:3, 2].round(3).tolist(), "width": round(g.width, 4),
+                 "candidates": g.n_candidates, "collision_free": g.n_collision_free}
+                for g in art["grasps"]
+            ]
+        if "segments" in art:
+            info["segments"] = art["segments"]
+        result = EpisodeResult(
+            task=env.task.name, seed=int(seed), instruction=instruction, success=success,
+            failed_stage=failed_stage, failure_reason=reason, timings_s=timer.t,
+            sim_time_s=float(env.world.data.time - sim_t0), info=info,
+        )
+        return result, art
+
+    # --- HGM ----------------------------------------------------------------------------------------------
+    def _resolve_grasps(self, plan: Plan, scene: SceneDescription, obs: Observation, pointed: ObjectPoints2D,
+                        rng: np.random.Generator):
+        """Replace each ``grasp=<object>`` waypoint (and its pre-grasp) by HGM's grasp pose."""
+        from hiwe.geometry.cloud import fuse_frames
+
+        steps = list(plan.steps)
+        grasp_idx = [i for i, s in enumerate(steps) if isinstance(s, Waypoint) and s.grasp]
+        if not grasp_idx:
+            return plan, []
+        cloud = fuse_frames(obs.cameras.values())
+        grasps = []
+        for i in grasp_idx:
+            wp: Waypoint = steps[i]
+            obj = scene.object(wp.grasp) if any(o.name == wp.grasp for o in scene.objects) else None
+            if obj is None and self.config.hgm.use_points:
+                raise PlanValidationError(f"step {i + 1} grasps {wp.grasp!r}, which is not in the scene")
+            colors = _object_colors(obs, pointed, wp.grasp) if wp.grasp in pointed.points else None
+            g = self.hgm.grasp(obj, cloud, object_colors=colors, preferred_approach=wp.approach, rng=rng)
+            grasps.append(g)
+            R, p = g.pose[:3, :3], g.pose[:3, 3]
+            steps[i] = replace(wp, position=p.copy(), approach=R[:, 2].copy(), yaw_deg=yaw_of(R))
+            for j in range(i - 1, -1, -1):  # the pre-grasp: the last waypoint before the grasp
+                prev = steps[j]
+                if isinstance(prev, Waypoint):
+                    d = float(np.clip(np.linalg.norm(prev.position - wp.position), 0.05, 0.20))
+                    pre = p - R[:, 2] * d
+                    if scene.workspace.contains(pre):
+                        steps[j] = replace(prev, position=pre, approach=R[:, 2].copy(), yaw_deg=yaw_of(R))
+                    break
+        return Plan(tuple(steps), plan.raw_text), grasps
+
+    # --- motion -------------------------------------------------------------------------------------------
+    def _execute(self, plan: Plan, env: TaskEnv, rng, timer: _Timer, frame_cb, frame_every: int, art: dict) -> None:
+        from hiwe.motion.collision import CollisionChecker
+        from hiwe.motion.executor import actuate_gripper, execute_trajectory
+        from hiwe.motion.ik import solve_ik
+        from hiwe.motion.planner import plan_joint_path, plan_linear_path
+
+        world = env.world
+        mc = self.config.motion
+        segments = []
+        art["segments"] = segments
+        for k, step in enumerate(plan.steps):
+            if isinstance(step, GripperCommand):
+                with timer("motion_execute"):
+                    actuate_gripper(world, step == GripperCommand.OPEN, on_step=frame_cb, frame_every=frame_every)
+                segments.append({"step": k + 1, "gripper": step.value, "width": round(world.finger_width(), 4)})
+                continue
+            T = world.tcp_pose()
+            R = T[:3, :3] if step.approach is None else gripper_rotation(step.approach, step.yaw_deg or 0.0)
+            target = pose(R, step.position)
+            with timer("motion_plan"):
+                if step.linear:
+                    checker = CollisionChecker(world, ignore_movable=True)
+                    traj = plan_linear_path(world.model, checker, world.q, target)
+                else:
+                    checker = CollisionChecker(world)
+                    q_goal = solve_ik(world.model, target, world.q, rng=rng, allow_flip=True)
+                    traj = plan_joint_path(checker, world.q, q_goal, timeout_s=mc.rrt_timeout_s,
+                                           seed=int(rng.integers(2**31)))
+            with timer("motion_execute"):
+                execute_trajectory(world, traj, max_joint_speed=mc.max_joint_speed, on_step=frame_cb,
+                                   frame_every=frame_every)
+            err = float(np.linalg.norm(world.tcp_pose()[:3, 3] - step.position))
+            segments.append({"step": k + 1, "planner": traj.planner, "n": len(traj.q), "tcp_error_m": round(err, 4)})
