@@ -247,6 +247,7 @@ class HiWEAgent:
             T = world.tcp_pose()
             R = T[:3, :3] if step.approach is None else gripper_rotation(step.approach, step.yaw_deg or 0.0)
             target = pose(R, step.position)
+            t_plan = time.perf_counter()
             with timer("motion_plan"):
                 if step.linear:
                     checker = CollisionChecker(world, ignore_movable=True)
@@ -256,8 +257,14 @@ class HiWEAgent:
                     q_goal = solve_ik(world.model, target, world.q, rng=rng, allow_flip=True)
                     traj = plan_joint_path(checker, world.q, q_goal, timeout_s=mc.rrt_timeout_s,
                                            seed=int(rng.integers(2**31)))
+            t_plan = time.perf_counter() - t_plan
+            t_exec, sim0 = time.perf_counter(), world.data.time
             with timer("motion_execute"):
                 execute_trajectory(world, traj, max_joint_speed=mc.max_joint_speed, on_step=frame_cb,
                                    frame_every=frame_every)
             err = float(np.linalg.norm(world.tcp_pose()[:3, 3] - step.position))
-            segments.append({"step": k + 1, "planner": traj.planner, "n": len(traj.q), "tcp_error_m": round(err, 4)})
+            segments.append({
+                "step": k + 1, "planner": traj.planner, "n": len(traj.q), "tcp_error_m": round(err, 4),
+                "plan_s": round(t_plan, 4), "exec_wall_s": round(time.perf_counter() - t_exec, 4),
+                "exec_sim_s": round(world.data.time - sim0, 4),
+            })
