@@ -1,0 +1,127 @@
+"""The planner contract and the planner registry.
+
+A planner turns a :class:`hiwe.types.SceneDescription` (named 3D points in the world frame = robot base frame,
+metres; obstacles; workspace; gripper state; instruction) into a :class:`hiwe.types.Plan`. Every planner, an
+LLM backend or the scripted ``rules`` baseline, produces its plan through :func:`hiwe.planning.protocol.parse_plan`,
+so that they are validated by the same rules.
+
+Registry: one dict, planner name -> ``"module:Class"``, so that looking a planner up imports only its own module
+(``import hiwe.planning`` stays light, and a backend's optional dependencies are imported only when it is
+made). Built-in planners are declared in :data:`_BUILTIN` and decorated with :func:`register_planner` in their
+module (the decorator checks that both agree); planners outside this package register by being decorated, once
+their module is imported.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import TypeVar
+
+import numpy as np
+
+from hiwe.errors import ConfigError, UnknownNameError
+from hiwe.types import Plan, SceneDescription
+
+
+class Planner(ABC):
+    """Turns a scene description into a plan.
+
+    Subclasses take their options as keyword arguments of ``__init__`` (so that :func:`make_planner` and configs can
+    pass them) and must not touch the simulator: the scene description is all they see.
+    """
+
+    #: the registry name (set by :func:`register_planner`).
+    name: str = ""
+
+    @abstractmethod
+    def plan(self, scene: SceneDescription, *, rng: np.random.Generator | None = None) -> Plan:
+        """Plan for ``scene.instruction`` in ``scene``.
+
+        Args:
+            scene: the scene description (world frame = robot base frame, metres).
+            rng: randomness for sampling planners (the episode's generator); deterministic planners ignore it.
+
+        Returns:
+            A plan validated by :func:`hiwe.planning.protocol.parse_plan` against ``scene.workspace`` and the scene's
+            object names (at most 20 waypoints).
+
+        Raises:
+            hiwe.errors.PlanningError: no valid plan (unparseable answer, unknown instruction, target out of reach...).
+        """
+
+
+#: name -> "module:Class" of the planners in this package. Keep it in step with the ``@register_planner`` lines.
+_BUILTIN: dict[str, str] = {
+    "rules": "hiwe.planning.rules:RulesPlanner",
+}
+
+_REGISTRY: dict[str, str] = dict(_BUILTIN)
+
+P = TypeVar("P", bound=type[Planner])
+
+
+def register_planner(name: str) -> Callable[[P], P]:
+    """Class decorator: register a :class:`Planner` subclass under ``name``.
+
+    Raises:
+        ConfigError: ``name`` is taken by another class, or the class is not a Planner.
+    """
+
+    def deco(cls: P) -> P:
+        if not (isinstance(cls, type) and issubclass(cls, Planner)):
+            raise ConfigError(f"register_planner({name!r}): {cls!r} is not a Planner subclass")
+        target = f"{cls.__module__}:{cls.__qualname__}"
+        known = _REGISTRY.get(name)
+        if known is not None and known != target:
+            raise ConfigError(f"planner name {name!r} is already registered to {known}; cannot register {target}")
+        _REGISTRY[name] = target
+        cls.name = name
+        return cls
+
+    return deco
+
+
+def available_planners() -> list[str]:
+    """The registered planner names, sorted."""
+    return sorted(_REGISTRY)
+
+
+def planner_class(name: str) -> type[Planner]:
+    """The class registered as ``name`` (imports its module).
+
+    Raises:
+        UnknownNameError: no planner of that name; the message lists the valid ones.
+    """
+    target = _REGISTRY.get(name)
+    if target is None:
+        raise UnknownNameError("planner", name, list(_REGISTRY))
+    module_name, _, attr = target.partition(":")
+    cls = getattr(importlib.import_module(module_name), attr)
+    if _REGISTRY.get(name) != target or getattr(cls, "name", None) != name:
+        raise ConfigError(f"{target} is declared as planner {name!r} but is not decorated @register_planner({name!r})")
+    return cls
+
+
+def make_planner(name: str, **options: object) -> Planner:
+    """Construct the planner registered as ``name`` with keyword ``options``.
+
+    Raises:
+        UnknownNameError: unknown planner name (the message lists the valid ones).
+        ConfigError: an option the planner does not take (the message lists those it takes).
+    """
+    cls = planner_class(name)
+    sig = inspect.signature(cls)
+    try:
+        sig.bind(**options)
+    except TypeError as e:
+        accepted = [
+            p
+            for p in sig.parameters
+            if sig.parameters[p].kind is inspect.Parameter.KEYWORD_ONLY
+            or sig.parameters[p].kind is inspect.Parameter.POSITIONAL_OR_KEYWORD
+        ]
+        raise ConfigError(f"planner {name!r}: {e}; its options are: {', '.join(accepted) or 'none'}") from None
+    return cls(**options)

@@ -1,0 +1,424 @@
+"""Planner ``rules``: a scripted, non-LLM baseline.
+
+It reads only the :class:`hiwe.types.SceneDescription` (object names, 3D points, centres, extents, obstacle points,
+workspace) and the instruction, writes its plan as protocol *text* (with comments saying why) and parses that text
+with :func:`hiwe.planning.protocol.parse_plan`, so it is an exact drop-in for a language-model planner. It never
+sees the simulator.
+
+Skills (the instruction picks one; see :func:`parse_instruction`):
+
+- **pick-and-lift** ("pick up the red block and lift it up to the target", "grasp the red block to the target",
+  "lift the red block up to the target", "pick up the red cup"): open, go 0.10 m above the object's top, descend
+  (linear) to the grasp point with ``grasp=``, close, lift straight up to z = 0.25 m.
+- **put** ("slide the block to target", "push the block until it is sitting on top of the target", ...; all
+  Put_block / Push_block instructions): by default pick and place (``put_skill="pick_and_place"``): grasp as
+  above, lift, carry above the target's centre (high enough to clear obstacle points on the way), lower until the
+  block's bottom is 0.01 m above the target's top surface, open, retreat 0.10 m up. ``put_skill="push"`` pushes
+  the block across the table with closed fingers instead (for a block that cannot be grasped).
+
+Geometry (world frame = robot base frame, metres; z up, table top z = 0):
+
+- grasp height = the top of the object's points minus half a typical graspable height (0.05 m), at least 0.015 m
+  above the table; objects are assumed to rest on the table (the visible points rarely reach an object's bottom),
+  so the carried block's bottom is ``grasp_z`` below the TCP;
+- grasp xy = the object's bounding-box centre (a cup is grasped on its rim, on the side facing the robot);
+- yaw of a top-down grasp: :func:`top_down_yaw`, the finger-closing direction along which the points' horizontal
+  extent is smallest, so that the fingers close across the object's narrower side (HGM refines the grasp anyway).
+
+Every waypoint comes from the scene, never from numbers in the instruction, and must lie inside the workspace:
+nothing is clamped; a target outside raises :class:`hiwe.errors.OutOfWorkspaceError`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from hiwe.errors import ConfigError, OutOfWorkspaceError, PlanningError
+from hiwe.planning.base import Planner, register_planner
+from hiwe.planning.protocol import MAX_WAYPOINTS, parse_plan
+from hiwe.types import Plan, SceneDescription, SceneObject
+
+#: Colour words (RLBench's 20 colours and a few common ones).
+COLOURS = frozenset(
+    "red maroon lime green blue navy yellow cyan magenta silver gray grey orange olive purple teal azure violet rose "
+    "black white pink brown".split()
+)
+
+#: word -> the kind of object it names.
+NOUNS = {"block": "block", "cube": "block", "brick": "block", "cup": "cup", "mug": "cup", "target": "target"}
+
+PUT_VERBS = frozenset("slide push put place cover move set drop bring shove".split())
+PICK_VERBS = frozenset("pick grasp lift grab raise take hold".split())
+
+_SKILLS_HELP = (
+    "pick-and-lift ('pick up / grasp / lift the <colour> block or cup'), "
+    "put ('slide / push / put / place the <colour> block onto the target')"
+)
+
+
+@dataclass(frozen=True)
+class Mention:
+    """An object mentioned in an instruction: its kind (``block``, ``cup``, ``target``) and colour word, if any."""
+
+    kind: str
+    colour: str | None
+    word: str
+
+    def __str__(self) -> str:
+        return f"{self.colour} {self.word}" if self.colour else self.word
+
+
+@dataclass(frozen=True)
+class Intent:
+    """What :func:`parse_instruction` understood.
+
+    Attributes:
+        skill: ``"pick_and_lift"`` or ``"put"``.
+        obj: the object to move.
+        target: where to put it (``put`` only), else None.
+    """
+
+    skill: str
+    obj: Mention
+    target: Mention | None
+
+
+def _mentions(words: list[str]) -> list[Mention]:
+    out = []
+    for i, w in enumerate(words):
+        if w in NOUNS:
+            colour = words[i - 1] if i > 0 and words[i - 1] in COLOURS else None
+            out.append(Mention(NOUNS[w], colour, w))
+    return out
+
+
+def parse_instruction(instruction: str) -> Intent:
+    """Map an instruction to a skill and the objects it names.
+
+    ``put`` needs a put-like verb (slide, push, put, place, cover, move, ...), a block or cup, and a target;
+    ``pick_and_lift`` needs a pick-like verb (pick, grasp, lift, ...) and a block or cup (a "target" it lifts *to*
+    is ignored: lifting is the task). Numbers and anything else in the instruction are ignored.
+
+    Raises:
+        PlanningError: no skill fits; the message lists what was understood.
+    """
+    words = re.findall(r"[a-z]+", instruction.lower())
+    mentions = _mentions(words)
+    movable = next((m for m in mentions if m.kind in ("block", "cup")), None)
+    target = next((m for m in mentions if m.kind == "target"), None)
+    put_verbs = sorted(set(words) & PUT_VERBS)
+    pick_verbs = sorted(set(words) & PICK_VERBS)
+    if movable is not None and target is not None and put_verbs:
+        return Intent("put", movable, target)
+    if movable is not None and pick_verbs:
+        return Intent("pick_and_lift", movable, None)
+    raise PlanningError(
+        f"rules planner: cannot map the instruction {instruction!r} to a skill (understood: actions "
+        f"{put_verbs + pick_verbs or 'none'}, objects {[str(m) for m in mentions] or 'none'}); it knows "
+        f"{_SKILLS_HELP}"
+    )
+
+
+def _name_words(name: str) -> list[str]:
+    return re.findall(r"[a-z]+", name.lower())
+
+
+def resolve_object(mention: Mention, scene: SceneDescription) -> SceneObject:
+    """The scene object a mention refers to.
+
+    An object matches when its name holds a word of the mention's kind (``block`` also matches ``cube``...). With a
+    colour, the one matching object of that colour is taken, or else the one matching object with no colour in its
+    name. Without a colour, exactly one object may match.
+
+    Raises:
+        PlanningError: none or several objects match; the message lists the scene's objects.
+    """
+    known = ", ".join(repr(o.name) for o in scene.objects) or "none"
+    cands = [o for o in scene.objects if any(NOUNS.get(w) == mention.kind for w in _name_words(o.name))]
+    if mention.colour is not None:
+        exact = [o for o in cands if mention.colour in _name_words(o.name)]
+        if not exact:
+            exact = [o for o in cands if not set(_name_words(o.name)) & COLOURS]
+        cands = exact
+    if len(cands) == 1:
+        return cands[0]
+    if not cands:
+        raise PlanningError(
+            f"rules planner: the instruction names the {mention}, but no scene object is it; objects: {known}"
+        )
+    raise PlanningError(
+        f"rules planner: the instruction's {mention!s} could be any of {[o.name for o in cands]}; name it by colour"
+    )
+
+
+def _fold_yaw(deg: float) -> float:
+    """A finger-closing yaw folded into [-90, 90) (closing along c and -c is the same grasp)."""
+    return float((deg + 90.0) % 180.0 - 90.0)
+
+
+def top_down_yaw(points: np.ndarray, step_deg: float = 1.0) -> tuple[float, float]:
+    """Yaw (degrees, [-90, 90)) of a top-down grasp whose fingers close across the points' narrowest horizontal side.
+
+    With approach ``down``, yaw A closes the fingers along (sin A, cos A, 0) (see
+    :func:`hiwe.geometry.rotations.gripper_rotation`). The closing direction chosen minimises the points' extent
+    along it (a rotating-calipers width over a ``step_deg`` grid); for an elongated object this is its minor axis,
+    and unlike the principal axes it is well defined for a square block. Ties go to the yaw nearest 0.
+
+    Args:
+        points: (N, 3) world-frame points, metres.
+
+    Returns:
+        ``(yaw_deg, width)``: the yaw and the points' extent along the closing direction, metres.
+    """
+    xy = np.asarray(points, dtype=float).reshape(-1, 3)[:, :2]
+    xy = xy - xy.mean(axis=0)
+    yaws = np.arange(-90.0, 90.0, step_deg)
+    dirs = np.column_stack([np.sin(np.deg2rad(yaws)), np.cos(np.deg2rad(yaws))])
+    proj = xy @ dirs.T
+    widths = proj.max(axis=0) - proj.min(axis=0)
+    ties = np.flatnonzero(widths <= widths.min() + 1e-4)
+    best = ties[np.argmin(np.abs(yaws[ties]))]
+    return float(yaws[best]), float(widths[best])
+
+
+def _yaw_closing_along(u: np.ndarray) -> float:
+    """The top-down yaw whose finger-closing direction is the horizontal vector ``u``."""
+    return _fold_yaw(float(np.rad2deg(np.arctan2(u[0], u[1]))))
+
+
+@dataclass(frozen=True)
+class _Grasp:
+    xy: np.ndarray
+    z: float
+    yaw: float
+    top: float
+    note: str
+
+
+def _f(x: float) -> str:
+    s = f"{float(x):.3f}"
+    return "0.000" if s == "-0.000" else s
+
+
+def _yaw(x: float) -> str:
+    s = f"{float(x):.1f}"
+    return "0.0" if s == "-0.0" else s
+
+
+def _move(
+    xy: np.ndarray,
+    z: float,
+    *,
+    yaw: float | None = None,
+    linear: bool = False,
+    grasp: str | None = None,
+    note: str = "",
+) -> str:
+    parts = ["move", _f(xy[0]), _f(xy[1]), _f(z)]
+    if yaw is not None:
+        parts += ["approach=down", f"yaw={_yaw(yaw)}"]
+    if linear:
+        parts.append("linear")
+    if grasp is not None:
+        parts.append(f'grasp="{grasp}"')
+    line = " ".join(parts)
+    return f"{line}   # {note}" if note else line
+
+
+@register_planner("rules")
+class RulesPlanner(Planner):
+    """Scripted, non-LLM baseline planner (see the module docstring for its skills and geometry).
+
+    Args (keyword only; metres unless stated):
+        pregrasp_height: height of the pre-grasp waypoint above the object's top.
+        lift_z: absolute TCP height after lifting (pick-and-lift; the minimum carry height of put).
+        typical_height: typical graspable height; the grasp is half of it below the object's top.
+        min_grasp_z: lowest grasp TCP height above the table.
+        place_clearance: gap between the carried block's bottom and the target's top surface when opening.
+        retreat_height: how far the TCP retreats upwards after placing or pushing.
+        obstacle_clearance: gap kept between a carried object's bottom and the obstacle points under its path.
+        corridor: half-width of the strip around the carry path in which obstacle points count.
+        put_skill: ``"pick_and_place"`` (default) or ``"push"``.
+        push_standoff: distance between the fingers and the block's back face before a push.
+    """
+
+    def __init__(
+        self,
+        *,
+        pregrasp_height: float = 0.10,
+        lift_z: float = 0.25,
+        typical_height: float = 0.05,
+        min_grasp_z: float = 0.015,
+        place_clearance: float = 0.01,
+        retreat_height: float = 0.10,
+        obstacle_clearance: float = 0.03,
+        corridor: float = 0.08,
+        put_skill: str = "pick_and_place",
+        push_standoff: float = 0.05,
+    ) -> None:
+        if put_skill not in ("pick_and_place", "push"):
+            raise ConfigError(f"rules planner: put_skill must be 'pick_and_place' or 'push', got {put_skill!r}")
+        values = dict(
+            pregrasp_height=pregrasp_height,
+            lift_z=lift_z,
+            typical_height=typical_height,
+            min_grasp_z=min_grasp_z,
+            place_clearance=place_clearance,
+            retreat_height=retreat_height,
+            obstacle_clearance=obstacle_clearance,
+            corridor=corridor,
+            push_standoff=push_standoff,
+        )
+        bad = {k: v for k, v in values.items() if not (np.isfinite(v) and v >= 0)}
+        if bad:
+            raise ConfigError(f"rules planner: options must be finite and >= 0 (metres), got {bad}")
+        self.pregrasp_height = float(pregrasp_height)
+        self.lift_z = float(lift_z)
+        self.typical_height = float(typical_height)
+        self.min_grasp_z = float(min_grasp_z)
+        self.place_clearance = float(place_clearance)
+        self.retreat_height = float(retreat_height)
+        self.obstacle_clearance = float(obstacle_clearance)
+        self.corridor = float(corridor)
+        self.put_skill = put_skill
+        self.push_standoff = float(push_standoff)
+
+    # -- the contract --------------------------------------------------------------------------------------------
+
+    def plan(self, scene: SceneDescription, *, rng: np.random.Generator | None = None) -> Plan:
+        """Plan for ``scene.instruction`` (deterministic: ``rng`` is ignored).
+
+        Raises:
+            PlanningError: unknown instruction, or a named object missing / ambiguous in the scene.
+            OutOfWorkspaceError: an object (or a waypoint derived from it) lies outside the workspace.
+        """
+        text = self.plan_text(scene)
+        return parse_plan(
+            text, scene.workspace, max_waypoints=MAX_WAYPOINTS, object_names=[o.name for o in scene.objects]
+        )
+
+    def plan_text(self, scene: SceneDescription) -> str:
+        """The plan in the text protocol, before parsing (what an LLM would answer)."""
+        intent = parse_instruction(scene.instruction)
+        obj = resolve_object(intent.obj, scene)
+        self._check_inside(obj, scene)
+        head = [f"# rules planner: skill {intent.skill}; object {obj.name!r}"]
+        if intent.skill == "pick_and_lift":
+            return "\n".join(head + self._pick_and_lift(obj)) + "\n"
+        assert intent.target is not None
+        target = resolve_object(intent.target, scene)
+        self._check_inside(target, scene)
+        head[0] += f"; target {target.name!r}; {self.put_skill}"
+        body = self._push(obj, target) if self.put_skill == "push" else self._pick_and_place(obj, target, scene)
+        return "\n".join(head + body) + "\n"
+
+    # -- geometry ------------------------------------------------------------------------------------------------
+
+    @staticmethod
+    def _check_inside(obj: SceneObject, scene: SceneDescription) -> None:
+        ws = scene.workspace
+        c = np.asarray(obj.center, dtype=float)
+        for k, axis in enumerate("xyz"):
+            if not ws.low[k] <= c[k] <= ws.high[k]:
+                raise OutOfWorkspaceError(
+                    f"rules planner: {obj.name!r} (centre {axis} = {c[k]:.3f} m) lies outside the workspace, whose "
+                    f"{axis} range is [{ws.low[k]:.3f}, {ws.high[k]:.3f}] m; it cannot be reached"
+                )
+
+    def _grasp(self, obj: SceneObject) -> _Grasp:
+        pts = np.asarray(obj.points, dtype=float).reshape(-1, 3)
+        top = float(pts[:, 2].max())
+        centre = np.asarray(obj.center, dtype=float)[:2]
+        if any(NOUNS.get(w) == "cup" for w in _name_words(obj.name)):
+            # a cup is wider than the open fingers: pinch its rim on the side facing the robot base
+            radius = float(max(np.asarray(obj.extent, dtype=float)[:2])) / 2
+            toward_base = -centre / np.linalg.norm(centre) if np.linalg.norm(centre) > 1e-6 else np.array([-1.0, 0.0])
+            xy = centre + toward_base * max(radius - 0.01, 0.0)
+            z = max(top - 0.02, self.min_grasp_z)
+            return _Grasp(xy, z, _yaw_closing_along(toward_base), top, "rim grasp, fingers close radially")
+        yaw, width = top_down_yaw(pts)
+        z = max(top - self.typical_height / 2, self.min_grasp_z)
+        return _Grasp(centre, z, yaw, top, f"fingers close across the narrow side ({width:.3f} m)")
+
+    def _pick(self, obj: SceneObject, g: _Grasp, lift_to: float) -> list[str]:
+        return [
+            "open",
+            _move(
+                g.xy,
+                g.top + self.pregrasp_height,
+                yaw=g.yaw,
+                note=f"pre-grasp {self.pregrasp_height:.2f} m above the top (z {g.top:.3f})",
+            ),
+            _move(g.xy, g.z, yaw=g.yaw, linear=True, grasp=obj.name, note=g.note),
+            "close",
+            _move(g.xy, lift_to, linear=True, note="lift straight up"),
+        ]
+
+    def _pick_and_lift(self, obj: SceneObject) -> list[str]:
+        return self._pick(obj, self._grasp(obj), self.lift_z)
+
+    def _carry_height(self, a: np.ndarray, b: np.ndarray, below_tcp: float, scene: SceneDescription) -> float:
+        """TCP height that keeps a carried object ``below_tcp`` deep clear of obstacle points near segment a-b."""
+        obs = np.asarray(scene.obstacles, dtype=float).reshape(-1, 3)
+        need = self.lift_z
+        if len(obs):
+            ab = b - a
+            t = np.clip(((obs[:, :2] - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+            d = np.linalg.norm(obs[:, :2] - (a + t[:, None] * ab), axis=1)
+            near = obs[d <= self.corridor]
+            if len(near):
+                need = max(need, float(near[:, 2].max()) + self.obstacle_clearance + below_tcp)
+        if need > scene.workspace.high[2]:
+            raise PlanningError(
+                f"rules planner: carrying over the obstacles needs the TCP at z = {need:.3f} m, above the workspace's "
+                f"z <= {scene.workspace.high[2]:.3f} m"
+            )
+        return need
+
+    def _pick_and_place(self, obj: SceneObject, target: SceneObject, scene: SceneDescription) -> list[str]:
+        g = self._grasp(obj)
+        below_tcp = g.z  # the object rests on the table: its bottom is g.z below the TCP
+        txy = np.asarray(target.center, dtype=float)[:2]
+        surface = float(np.asarray(target.points, dtype=float)[:, 2].max())
+        place_z = surface + self.place_clearance + below_tcp
+        carry = max(self._carry_height(g.xy, txy, below_tcp, scene), place_z)
+        return self._pick(obj, g, carry) + [
+            _move(txy, carry, yaw=g.yaw, note=f"above the target's centre, carry height {carry:.3f}"),
+            _move(
+                txy,
+                place_z,
+                linear=True,
+                note=f"bottom {self.place_clearance:.3f} m above the target surface (z {surface:.3f})",
+            ),
+            "open",
+            _move(txy, place_z + self.retreat_height, linear=True, note="retreat upwards"),
+        ]
+
+    def _push(self, obj: SceneObject, target: SceneObject) -> list[str]:
+        pts = np.asarray(obj.points, dtype=float).reshape(-1, 3)
+        bxy = np.asarray(obj.center, dtype=float)[:2]
+        txy = np.asarray(target.center, dtype=float)[:2]
+        d = txy - bxy
+        dist = float(np.linalg.norm(d))
+        if dist < 0.005:
+            raise PlanningError(
+                f"rules planner: {obj.name!r} is already on {target.name!r} (centres {dist:.3f} m apart)"
+            )
+        u = d / dist
+        proj = (pts[:, :2] - bxy) @ u
+        back = float(-proj.min())  # centre to the back face, along the push
+        top = float(pts[:, 2].max())
+        z = max(top / 2, self.min_grasp_z)
+        yaw = _yaw_closing_along(np.array([-u[1], u[0]]))  # fingers side by side, facing the push
+        start = bxy - u * (back + self.push_standoff)
+        end = txy - u * (back + 0.01)  # the fingers' front (~1 cm ahead of the TCP) leaves the block centred
+        return [
+            "close",
+            _move(start, top + self.pregrasp_height / 2, yaw=yaw, note="above the start of the push, behind the block"),
+            _move(start, z, yaw=yaw, linear=True, note="down behind the block, at half its height"),
+            _move(end, z, linear=True, note="push the block onto the target's centre"),
+            _move(end, top + self.retreat_height, linear=True, note="retreat upwards"),
+        ]
