@@ -57,9 +57,16 @@ class LiftingError(HiWEError):
 
 
 class PlanningError(HiWEError):
-    """The planner produced no valid plan."""
+    """The planner produced no valid plan.
+
+    Attributes:
+        step: 1-based plan step the error is about, or None.
+        line: 1-based line of the raw answer, or None (text form only).
+    """
 
     stage = Stage.PLAN
+    step: int | None = None
+    line: int | None = None
 
 
 class PlanParseError(PlanningError):

@@ -11,9 +11,10 @@ Third-party code registers the same way::
 from __future__ import annotations
 
 import importlib
+import inspect
 from typing import Any
 
-from hiwe.errors import UnknownNameError
+from hiwe.errors import ConfigError, UnknownNameError
 
 
 class Registry:
@@ -29,15 +30,17 @@ class Registry:
 
     def add(self, name: str, target: str | Any) -> None:
         """Register ``target`` (an object, or a ``"module:attribute"`` string) under ``name``."""
-        if name in self._targets and self._targets[name] != target:
-            raise ValueError(f"{self.kind} {name!r} is already registered to {self._targets[name]!r}")
+        known = self._targets.get(name)
+        if known is not None and known != target and _target_name(known) != _target_name(target):
+            raise ConfigError(f"{self.kind} name {name!r} is already registered to {_target_name(known)}; "
+                              f"cannot register {_target_name(target)}")
         self._targets[name] = target
 
     def register(self, name: str):
         """Decorator form of :meth:`add`."""
 
         def deco(obj):
-            self._targets[name] = obj
+            self.add(name, obj)
             return obj
 
         return deco
@@ -61,5 +64,27 @@ class Registry:
         return target
 
     def make(self, name: str, *args: Any, **kwargs: Any) -> Any:
-        """Construct the object registered under ``name``."""
-        return self.get(name)(*args, **kwargs)
+        """Construct the object registered under ``name``.
+
+        Raises:
+            UnknownNameError: unknown name (the message lists the valid ones).
+            ConfigError: an option the constructor does not take (the message lists those it takes).
+        """
+        cls = self.get(name)
+        try:
+            sig = inspect.signature(cls)
+        except (TypeError, ValueError):
+            return cls(*args, **kwargs)
+        try:
+            sig.bind(*args, **kwargs)
+        except TypeError as e:
+            kinds = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+            accepted = [p for p, v in sig.parameters.items() if v.kind in kinds]
+            raise ConfigError(f"{self.kind} {name!r}: {e}; its options are: {', '.join(accepted) or 'none'}") from None
+        return cls(*args, **kwargs)
+
+
+def _target_name(target: str | Any) -> str:
+    if isinstance(target, str):
+        return target
+    return f"{getattr(target, '__module__', '?')}:{getattr(target, '__qualname__', repr(target))}"

@@ -59,7 +59,7 @@ class _Fixed(Planner):
 
 
 def test_a_decorated_planner_from_elsewhere_is_made_by_name(monkeypatch, scenes):
-    monkeypatch.setattr(base, "_REGISTRY", dict(base._REGISTRY))
+    monkeypatch.setattr(base.PLANNERS, "_targets", dict(base.PLANNERS._targets))
     register_planner("fixed")(_Fixed)
     assert "fixed" in available_planners()
     p = make_planner("fixed", z=0.3)
@@ -69,7 +69,7 @@ def test_a_decorated_planner_from_elsewhere_is_made_by_name(monkeypatch, scenes)
 
 
 def test_registering_a_taken_name_or_a_non_planner_raises(monkeypatch):
-    monkeypatch.setattr(base, "_REGISTRY", dict(base._REGISTRY))
+    monkeypatch.setattr(base.PLANNERS, "_targets", dict(base.PLANNERS._targets))
     with pytest.raises(ConfigError, match="already registered"):
         register_planner("rules")(_Fixed)
     with pytest.raises(ConfigError, match="not a Planner"):
@@ -77,6 +77,6 @@ def test_registering_a_taken_name_or_a_non_planner_raises(monkeypatch):
 
 
 def test_a_declared_but_undecorated_class_is_refused(monkeypatch):
-    monkeypatch.setattr(base, "_REGISTRY", {**base._REGISTRY, "ghost": f"{__name__}:_Fixed"})
+    monkeypatch.setattr(base.PLANNERS, "_targets", {**base.PLANNERS._targets, "ghost": f"{__name__}:_Fixed"})
     with pytest.raises(ConfigError, match="not decorated"):
         planner_class("ghost")

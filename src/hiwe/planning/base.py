@@ -14,15 +14,14 @@ their module is imported.
 
 from __future__ import annotations
 
-import importlib
-import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import TypeVar
 
 import numpy as np
 
-from hiwe.errors import ConfigError, UnknownNameError
+from hiwe.errors import ConfigError
+from hiwe.registry import Registry
 from hiwe.types import Plan, SceneDescription
 
 
@@ -53,12 +52,10 @@ class Planner(ABC):
         """
 
 
-#: name -> "module:Class" of the planners in this package. Keep it in step with the ``@register_planner`` lines.
-_BUILTIN: dict[str, str] = {
-    "rules": "hiwe.planning.rules:RulesPlanner",
-}
-
-_REGISTRY: dict[str, str] = dict(_BUILTIN)
+#: The planner registry (the project's one mechanism, :class:`hiwe.registry.Registry`): name -> "module:Class"
+#: for the planners in this package; planners elsewhere register by being decorated with :func:`register_planner`.
+PLANNERS = Registry("planner")
+PLANNERS.add("rules", "hiwe.planning.rules:RulesPlanner")
 
 P = TypeVar("P", bound=type[Planner])
 
@@ -73,11 +70,7 @@ def register_planner(name: str) -> Callable[[P], P]:
     def deco(cls: P) -> P:
         if not (isinstance(cls, type) and issubclass(cls, Planner)):
             raise ConfigError(f"register_planner({name!r}): {cls!r} is not a Planner subclass")
-        target = f"{cls.__module__}:{cls.__qualname__}"
-        known = _REGISTRY.get(name)
-        if known is not None and known != target:
-            raise ConfigError(f"planner name {name!r} is already registered to {known}; cannot register {target}")
-        _REGISTRY[name] = target
+        PLANNERS.add(name, cls)
         cls.name = name
         return cls
 
@@ -86,7 +79,7 @@ def register_planner(name: str) -> Callable[[P], P]:
 
 def available_planners() -> list[str]:
     """The registered planner names, sorted."""
-    return sorted(_REGISTRY)
+    return PLANNERS.names()
 
 
 def planner_class(name: str) -> type[Planner]:
@@ -94,14 +87,12 @@ def planner_class(name: str) -> type[Planner]:
 
     Raises:
         UnknownNameError: no planner of that name; the message lists the valid ones.
+        ConfigError: the registered class is not decorated with ``@register_planner(name)``.
     """
-    target = _REGISTRY.get(name)
-    if target is None:
-        raise UnknownNameError("planner", name, list(_REGISTRY))
-    module_name, _, attr = target.partition(":")
-    cls = getattr(importlib.import_module(module_name), attr)
-    if _REGISTRY.get(name) != target or getattr(cls, "name", None) != name:
-        raise ConfigError(f"{target} is declared as planner {name!r} but is not decorated @register_planner({name!r})")
+    cls = PLANNERS.get(name)
+    if getattr(cls, "name", None) != name:
+        raise ConfigError(f"{cls.__module__}:{cls.__qualname__} is declared as planner {name!r} but is not "
+                          f"decorated @register_planner({name!r})")
     return cls
 
 
@@ -112,16 +103,5 @@ def make_planner(name: str, **options: object) -> Planner:
         UnknownNameError: unknown planner name (the message lists the valid ones).
         ConfigError: an option the planner does not take (the message lists those it takes).
     """
-    cls = planner_class(name)
-    sig = inspect.signature(cls)
-    try:
-        sig.bind(**options)
-    except TypeError as e:
-        accepted = [
-            p
-            for p in sig.parameters
-            if sig.parameters[p].kind is inspect.Parameter.KEYWORD_ONLY
-            or sig.parameters[p].kind is inspect.Parameter.POSITIONAL_OR_KEYWORD
-        ]
-        raise ConfigError(f"planner {name!r}: {e}; its options are: {', '.join(accepted) or 'none'}") from None
-    return cls(**options)
+    planner_class(name)
+    return PLANNERS.make(name, **options)
