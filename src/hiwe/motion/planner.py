@@ -215,7 +215,7 @@ def plan_linear_path(
     step_deg: float = 2.0,
     resolution: float = 0.02,
     max_joint_step: float = 0.25,
-    allow_flip: bool = False,
+    allow_flip: bool = True,
     pos_tol: float = 2e-4,
     rot_tol_deg: float = 0.2,
 ) -> Trajectory:
@@ -236,8 +236,10 @@ def plan_linear_path(
         resolution: joint-space collision-check spacing between steps, radians.
         max_joint_step: largest joint change allowed between consecutive steps, radians (a bigger jump means a
             singularity or a branch switch, and the line is not followed).
-        allow_flip: accept ``target_pose`` turned 180 degrees about its approach axis when that is the smaller
-            rotation from the start orientation.
+        allow_flip: move to ``target_pose`` turned 180 degrees about its approach axis when that is the smaller
+            rotation from the start orientation (the same pose for the parallel gripper). On by default: the
+            segment before a linear move usually came from ``solve_ik(..., allow_flip=True)``, and without the
+            flip a descent onto the unflipped grasp would turn the wrist by ~180 degrees on the way down.
         pos_tol, rot_tol_deg: IK tolerance per step (metres, degrees).
 
     Returns:
