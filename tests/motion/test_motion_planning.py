@@ -178,3 +178,14 @@ def test_gripper_actuation_keeps_the_arm_still(bare_world):
     t_open = actuate_gripper(world, True)
     assert world.finger_width() > 0.075 and 0.0 < t_open < 1.0
     assert np.max(np.abs(world.q - q0)) < 1e-3
+
+
+def test_linear_path_takes_the_flipped_grasp_instead_of_turning_the_wrist(bare_world):
+    c = CollisionChecker(bare_world)
+    start = pose(gripper_rotation([0, 0, -1], 0.0), [0.45, 0.0, 0.20])
+    q0 = solve_ik(bare_world.model, start, HOME_Q)
+    end = pose(gripper_rotation([0, 0, -1], 180.0), [0.45, 0.0, 0.10])
+    traj = plan_linear_path(bare_world.model, c, q0, end)
+    assert np.max(np.abs(traj.q[-1] - q0)) < 0.5  # a 10 cm descent, no half-turn of joint 7
+    T = fk(bare_world.model, traj.q[-1])
+    assert np.linalg.norm(T[:3, 3] - end[:3, 3]) < 1e-3 and T[:3, 0] @ end[:3, 0] < -0.999
