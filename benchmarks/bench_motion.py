@@ -39,10 +39,7 @@ def wall_world() -> World:
     b = WorldBuilder()
     body = b.add_body("wall", pos=[0.45, 0.0, 0.15])
     body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.15, 0.01, 0.15], rgba=[0.5, 0.5, 0.8, 1])
-    w = b.build()
-    if w.model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER:  # until sim/world.py sets implicitfast
-        w.model.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    return w
+    return b.build()
 
 
 def bench_ik(world: World, n: int) -> dict:

@@ -21,7 +21,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).parent))
 
 from _report import git_rev, machine, write_section  # noqa: E402
-
 from hiwe.env import TaskEnv  # noqa: E402
 from hiwe.pipeline import HiWEAgent  # noqa: E402
 

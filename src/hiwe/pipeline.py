@@ -254,7 +254,8 @@ class HiWEAgent:
                     traj = plan_linear_path(world.model, checker, world.q, target)
                 else:
                     checker = CollisionChecker(world)
-                    q_goal = solve_ik(world.model, target, world.q, rng=rng, allow_flip=True)
+                    q_goal = solve_ik(world.model, target, world.q, rng=rng, allow_flip=True,
+                                      is_valid=checker.is_valid)
                     traj = plan_joint_path(checker, world.q, q_goal, timeout_s=mc.rrt_timeout_s,
                                            seed=int(rng.integers(2**31)))
             t_plan = time.perf_counter() - t_plan

@@ -253,7 +253,7 @@ class Trajectory:
 
     Attributes:
         q: (T, 7) arm joint positions, radians; q[0] is the start.
-        planner: how it was made (``linear`` or ``rrtconnect``).
+        planner: how it was made (``linear-joint``, ``rrtconnect`` or ``linear-cartesian``).
         planning_time_s: wall time spent planning, seconds.
     """
 

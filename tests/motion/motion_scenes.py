@@ -17,9 +17,8 @@ BLOCK_POS = (0.35, 0.05, 0.025)
 
 
 def finish(world: World) -> World:
-    """Workaround until sim/world.py sets it: the arm servos chatter under the Euler integrator (see the executor)."""
-    if world.model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER:
-        world.model.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    """The world as built (sim/world.py uses the implicitfast integrator, under which the arm comes to rest)."""
+    assert world.model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     return world
 
 

@@ -17,7 +17,9 @@ def robosuite_assets() -> Path:
         )
     path = Path(next(iter(spec.submodule_search_locations))) / "models" / "assets"
     if not (path / "robots" / "panda" / "robot.xml").is_file():
-        raise MissingDependencyError(f"robosuite at {path.parent.parent} has no Panda assets; reinstall robosuite==1.5.2")
+        raise MissingDependencyError(
+            f"robosuite at {path.parent.parent} has no Panda assets; reinstall robosuite==1.5.2"
+        )
     return path
 
 

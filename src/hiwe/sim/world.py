@@ -94,6 +94,8 @@ class WorldBuilder:
         self.entities: dict[str, EntitySpec] = {}
         s = self.spec
         s.option.timestep = self.config.timestep
+        # Implicit-in-velocity integration: with Euler the stiff arm servos chatter and never come to rest.
+        s.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
         s.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
         s.option.impratio = 10.0
         s.option.noslip_iterations = 3
@@ -104,8 +106,8 @@ class WorldBuilder:
         s.visual.headlight.ambient = [0.4, 0.4, 0.4]
         s.visual.headlight.diffuse = [0.5, 0.5, 0.5]
         wb = s.worldbody
-        wb.add_light(name="key", pos=[0.6, 0.0, 2.0], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=False,
-                     diffuse=[0.6, 0.6, 0.6])
+        wb.add_light(name="key", pos=[0.6, 0.0, 2.0], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                     castshadow=False, diffuse=[0.6, 0.6, 0.6])
         wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1], pos=[0, 0, -0.752],
                     rgba=[0.35, 0.35, 0.38, 1])
         table = wb.add_body(name="table", pos=[0.35, 0.0, -0.025])
