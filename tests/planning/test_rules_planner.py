@@ -151,7 +151,8 @@ def test_put_block_is_a_pick_and_place(planner, scenes, instruction):
     assert place.linear and plan.steps[next(i for i, st in enumerate(plan.steps) if st is place) + 1] == "open"
     # the plan ends above the target, higher than where it let go
     assert plan.waypoints[-1] is retreat and retreat.position[2] > place.position[2] + 0.05
-    np.testing.assert_allclose(closing_direction(above), closing_direction(grasp))
+    # carrying keeps the grasp's orientation (HGM may refine it): no orientation is written after the grasp
+    assert above.approach is None and above.yaw_deg is None
 
 
 def test_put_block_carries_over_obstacles(planner, scenes):

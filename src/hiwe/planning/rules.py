@@ -386,7 +386,8 @@ class RulesPlanner(Planner):
         place_z = surface + self.place_clearance + below_tcp
         carry = max(self._carry_height(g.xy, txy, below_tcp, scene), place_z)
         return self._pick(obj, g, carry) + [
-            _move(txy, carry, yaw=g.yaw, note=f"above the target's centre, carry height {carry:.3f}"),
+            # no orientation: the gripper keeps the grasp's (HGM may have refined it), so the block is not twisted
+            _move(txy, carry, note=f"above the target's centre, carry height {carry:.3f}"),
             _move(
                 txy,
                 place_z,
