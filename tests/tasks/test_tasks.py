@@ -42,8 +42,14 @@ def test_all_cameras_render_and_show_the_relevant_objects(env):
         assert f.rgb.shape == (256, 256, 3) and f.depth.dtype == np.float32
         assert np.isfinite(f.depth).mean() > 0.3
     front = obs.cameras["front"]
-    for name in env.task.relevant_objects:
-        assert front.mask(name).sum() > 20, f"{name} not visible in the front camera"
+    for seed in range(10):
+        env.reset(seed)
+        front = env.world.render("front")
+        for name in env.task.relevant_objects:
+            m = front.mask(name)
+            assert m.sum() > 20, f"seed {seed}: {name} not visible in the front camera"
+            border = m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any()
+            assert not border, f"seed {seed}: {name} is cut by the front image's border"
 
 
 def test_nothing_interpenetrates_at_reset(env):

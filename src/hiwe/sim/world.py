@@ -11,6 +11,8 @@ servos. Tasks add their bodies through :meth:`WorldBuilder.add_body` before comp
 
 from __future__ import annotations
 
+import atexit
+import weakref
 from dataclasses import dataclass, field
 
 import mujoco
@@ -48,6 +50,20 @@ _RLBENCH_CAMERAS = {
         40.0,
     ),
 }
+_LIVE_WORLDS: weakref.WeakSet = weakref.WeakSet()
+_EXIT_HOOK = []
+
+
+def _close_live_worlds() -> None:
+    """Free GL contexts before the interpreter tears EGL down (else MuJoCo's Renderer.__del__ prints errors).
+
+    Registered when the first renderer exists, i.e. after MuJoCo's GL backend registered its own exit hook, so
+    that (exit hooks run last-in first-out) it runs first.
+    """
+    for w in list(_LIVE_WORLDS):
+        w.close()
+
+
 CAMERA_NAMES = ("front", "left_shoulder", "right_shoulder", "wrist")
 _NEAR, _FAR = 0.01, 4.5
 
@@ -278,6 +294,10 @@ class World:
         if self._renderer is None:
             s = self.config.image_size
             self._renderer = mujoco.Renderer(self.model, s, s)
+            _LIVE_WORLDS.add(self)
+            if not _EXIT_HOOK:
+                atexit.register(_close_live_worlds)
+                _EXIT_HOOK.append(True)
         return self._renderer
 
     def close(self) -> None:

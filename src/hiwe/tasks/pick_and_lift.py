@@ -22,10 +22,11 @@ class PickAndLift(Task):
         "to the target" names no object (their success is "lifted off the table").
 
     **Randomizations**
-        Cube xy uniform in x 0.30..0.55 m, y -0.20..0.20 m (robot base frame), centres >= 0.10 m apart (RLBench's
+        Cube xy uniform in x 0.25..0.50 m, y -0.20..0.20 m (robot base frame), centres >= 0.10 m apart (RLBench's
         min_distance); yaw U(-180, 180) deg; the two distractor colours drawn from ten non-red RLBench colours.
-        The region is the part of RLBench's 0.43 x 0.565 m spawn plane that a top-down Panda grasp reaches (our
-        choice; RLBench's plane extends to 5 cm from the base). The instruction variant is drawn by the seed.
+        The region is the part of RLBench's 0.43 x 0.565 m spawn plane that the front camera sees (the table is
+        visible up to x ~ 0.54 m) and a top-down Panda grasp reaches (our choice; RLBench's plane extends to 5 cm
+        from the base). The instruction variant is drawn by the seed.
 
     **Success Conditions**
         The red block's centre is at least 3 cm above its initial height (MA's ">= ~3 cm") when judged.
@@ -48,7 +49,7 @@ class PickAndLift(Task):
             self.add_box(builder, BoxObject(f"distractor {i}", (self.SIZE,) * 3, rgba("blue"), mass=0.125))
 
     def initialize_episode(self, world: World, rng: np.random.Generator) -> None:
-        xy = self.sample_positions(rng, 3, (0.30, -0.20), (0.55, 0.20), 0.10)
+        xy = self.sample_positions(rng, 3, (0.25, -0.20), (0.50, 0.20), 0.10)
         names = ["red block", "distractor 0", "distractor 1"]
         colors = rng.choice(len(_DISTRACTOR_COLORS), size=2, replace=False)
         for i, c in enumerate(colors):

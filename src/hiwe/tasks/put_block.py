@@ -29,10 +29,12 @@ class PutBlock(Task):
         version, in which the block may be picked and placed.
 
     **Randomizations**
-        The task root (RLBench: sampled on the workspace plane) is drawn uniformly in x 0.36..0.44 m,
+        The task root (RLBench: sampled on the workspace plane) is drawn uniformly in x 0.28..0.34 m,
         y -0.08..0.08 m of the robot base frame, with yaw U(-180, 180) deg (the spec's +-180). Block at
-        (0.025, -0.025) and target at (0.025, 0.15) in the root frame, as in RLBench; block yaw = root yaw. The
-        root-position range is our choice, keeping every placement within top-down reach of the Panda.
+        (0.025, -0.025) and target at (0.025, 0.15) in the root frame, as in RLBench; block yaw = root yaw. A
+        draw whose target centre falls outside x 0.15..0.41 m is redrawn (as RLBench redraws placements that
+        collide), so that the whole patch stays in the front camera's view (the table is visible up to
+        x ~ 0.54 m) and within top-down reach of the Panda. Root range and redraw rule are our choices.
 
     **Success Conditions**
         RLBench's frustum detector (17 x 17 cm at the patch, 1 x 1 cm at 1 cm height) fires when part of the block
@@ -47,6 +49,8 @@ class PutBlock(Task):
     MASS = 0.448
     TARGET = 0.1728
     BLOCK_LOCAL = (0.025, -0.025)
+    #: accepted range of the target centre's x (robot base frame, metres): the whole patch in the front view
+    X_RANGE = (0.15, 0.41)
     TARGET_LOCAL = (0.025, 0.15)
 
     def build(self, builder: WorldBuilder) -> None:
@@ -55,11 +59,14 @@ class PutBlock(Task):
                                         collides=False))
 
     def initialize_episode(self, world: World, rng: np.random.Generator) -> None:
-        root = np.array([rng.uniform(0.36, 0.44), rng.uniform(-0.08, 0.08), 0.0])
-        yaw = rng.uniform(-np.pi, np.pi)
-        R = rot_about(np.array([0.0, 0.0, 1.0]), yaw)
-        block = root + R @ np.array([*self.BLOCK_LOCAL, self.BLOCK / 2])
-        target = root + R @ np.array([*self.TARGET_LOCAL, 0.0005])
+        for _ in range(1000):
+            root = np.array([rng.uniform(0.28, 0.34), rng.uniform(-0.08, 0.08), 0.0])
+            yaw = rng.uniform(-np.pi, np.pi)
+            R = rot_about(np.array([0.0, 0.0, 1.0]), yaw)
+            block = root + R @ np.array([*self.BLOCK_LOCAL, self.BLOCK / 2])
+            target = root + R @ np.array([*self.TARGET_LOCAL, 0.0005])
+            if self.X_RANGE[0] <= target[0] <= self.X_RANGE[1]:
+                break
         self.place(world, "block", block, yaw)
         self.place(world, "target", target, yaw)
         self.settle(world)
@@ -99,8 +106,8 @@ class PushBlock(PutBlock):
         10 x 10 cm green target patch. The block must end on the target.
 
     **Randomizations**
-        As Put_block: root in x 0.36..0.44 m, y -0.08..0.08 m, yaw U(-180, 180) deg; block at (0.025, -0.025),
-        target at (0.025, 0.15) in the root frame.
+        As Put_block: root in x 0.28..0.34 m, y -0.08..0.08 m, yaw U(-180, 180) deg, redrawn until the target
+        centre's x is in 0.15..0.41 m; block at (0.025, -0.025), target at (0.025, 0.15) in the root frame.
 
     **Success Conditions**
         RLBench's detector is a 1 x 1 cm sensor at the target centre that fires when part of the block is in it:
