@@ -77,3 +77,20 @@ def test_gripper_boxes_cover_the_open_fingers_and_split_exactly():
     assert (s_hi - s_lo).max() <= 0.03 + 1e-12
     vol = lambda lo, hi: np.prod(hi - lo, axis=-1).sum(axis=-1)  # noqa: E731
     np.testing.assert_allclose(vol(s_lo, s_hi), vol(low, high))
+
+
+def test_diverse_sampling_spreads_pairs_over_centres_and_axes():
+    gen = AntipodalGenerator()
+    centers = np.zeros((101, 3))
+    centers[:, 0] = np.linspace(0.0, 0.1, 101)
+    axes = np.tile([0.0, 1.0, 0.0], (101, 1))
+    for seed in range(5):
+        pick = np.sort(gen.diverse(centers, axes, 3, np.random.default_rng(seed)))
+        assert {0, 100} & set(pick.tolist())  # an end of the line is always taken
+        assert np.diff(centers[pick, 0]).min() >= 0.03  # and the picks are spread out
+    # Two pairs at one place closing along orthogonal axes are both kept before a near-duplicate.
+    c = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.001, 0.0, 0.0]])
+    a = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    assert set(gen.diverse(c, a, 2, np.random.default_rng(1)).tolist()) in ({0, 1}, {1, 2})
+    with pytest.raises(ValueError):
+        AntipodalGenerator(sampling="best")

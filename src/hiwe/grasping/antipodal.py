@@ -2,9 +2,11 @@
 
 A pair of surface points (p_i, p_j) is antipodal when the segment between them lies inside both points' friction
 cones: the outward normal at p_i points against the segment direction and the one at p_j along it, each within
-``friction_deg``. Each sampled pair gives a closing axis (the mean of the two inward normals, so a face pair
-closes exactly along the face normal), a grasp centre (the contacts' midpoint, which becomes the TCP) and a width;
-the approach direction is then swept about the closing axis, around the preferred approach first.
+``friction_deg``. Pairs are chosen spread out over the object (farthest-point sampling of their centres and
+axes), so that the candidates cover it evenly whatever the selection rule. Each chosen pair gives a closing axis
+(the mean of the two inward normals, so a face pair closes exactly along the face normal), a grasp centre (the
+contacts' midpoint, which becomes the TCP) and a width; the approach direction is then swept about the closing
+axis, around the preferred approach first.
 
 Everything is vectorised: the all-pairs test runs on a random subsample of at most ``max_points`` points.
 """
@@ -30,6 +32,10 @@ class AntipodalGenerator:
         cone_rotations: approaches per pair spread over [-cone, +cone] about the preferred one.
         side_rotations: extra approach angles (degrees about the closing axis from the preferred one) proposed
             as fall-backs outside the cone.
+        sampling: how pairs are chosen among the antipodal ones: ``"diverse"`` (farthest-point sampling of their
+            centres and closing axes, so the candidates cover the object evenly) or ``"uniform"`` (at random).
+        axis_weight: metres that two orthogonal closing axes count for in the diversity distance.
+        max_pairs: antipodal pairs kept (at random) before the diversity sampling.
     """
 
     name = "antipodal"
@@ -42,15 +48,23 @@ class AntipodalGenerator:
         width_clearance: float = 0.004,
         cone_rotations: int = 5,
         side_rotations: tuple[float, ...] = (-90.0, 90.0, 180.0),
+        sampling: str = "diverse",
+        axis_weight: float = 0.05,
+        max_pairs: int = 20000,
     ) -> None:
         if max_points < 2 or cone_rotations < 1 or not 0 < friction_deg < 90:
             raise ValueError("need max_points >= 2, cone_rotations >= 1 and 0 < friction_deg < 90")
+        if sampling not in ("diverse", "uniform"):
+            raise ValueError(f"sampling must be 'diverse' or 'uniform', got {sampling!r}")
         self.max_points = int(max_points)
         self.friction_deg = float(friction_deg)
         self.min_width = float(min_width)
         self.width_clearance = float(width_clearance)
         self.cone_rotations = int(cone_rotations)
         self.side_rotations = tuple(float(a) for a in side_rotations)
+        self.sampling = sampling
+        self.axis_weight = float(axis_weight)
+        self.max_pairs = int(max_pairs)
 
     def rotations_deg(self, cone_deg: float) -> np.ndarray:
         """Approach angles about the closing axis, degrees, in-cone ones first (0 = nearest the preferred)."""
@@ -88,8 +102,27 @@ class AntipodalGenerator:
         worst = np.minimum(-ci[i, j], cj[i, j])
         return i, j, np.clip((worst - cosf) / (1.0 - cosf), 0.0, 1.0)
 
+    def diverse(self, center: np.ndarray, axis: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+        """Indices of ``k`` of the (K, 3) pair centres/closing axes spread out by farthest-point sampling.
+
+        Distance = centre distance (metres) + ``axis_weight`` x (1 - |cos| between the closing axes), so pairs at
+        the same place closing along other axes count as distinct. The first pick is random (seeded).
+        """
+        n = len(center)
+        if k >= n:
+            return np.arange(n)
+        chosen = np.empty(k, dtype=np.int64)
+        chosen[0] = rng.integers(n)
+        dist = np.full(n, np.inf)
+        for m in range(1, k):
+            c = chosen[m - 1]
+            d = np.linalg.norm(center - center[c], axis=1) + self.axis_weight * (1.0 - np.abs(axis @ axis[c]))
+            dist = np.minimum(dist, d)
+            chosen[m] = int(np.argmax(dist))
+        return chosen
+
     def generate(self, request: GraspRequest, rng: np.random.Generator) -> GraspCandidates:
-        """Sample antipodal pairs uniformly and sweep approaches about each pair's closing axis."""
+        """Sample antipodal pairs (spread out, or uniformly) and sweep approaches about each pair's closing axis."""
         target = request.target
         if target.normals is None:
             raise ValueError("the antipodal generator needs a target cloud with normals")
@@ -102,9 +135,12 @@ class AntipodalGenerator:
         if len(i) == 0:
             return GraspCandidates.empty()
         phis = np.deg2rad(self.rotations_deg(request.cone_deg))
-        n_pairs = min(len(i), max(1, -(-request.n_candidates // len(phis))))
-        pick = rng.choice(len(i), size=n_pairs, replace=False)
-        i, j, quality = i[pick], j[pick], quality[pick]
+        # About one rotation per pair (the one opposite the preferred approach) comes from below and is dropped.
+        per_pair = max(1, len(phis) - 1)
+        n_pairs = min(len(i), max(1, -(-request.n_candidates // per_pair)))
+        if len(i) > self.max_pairs:  # bound the diversity sampling's cost
+            keep = rng.choice(len(i), size=self.max_pairs, replace=False)
+            i, j, quality = i[keep], j[keep], quality[keep]
 
         seg = p[j] - p[i]
         axis = nrm[j] - nrm[i]  # outward at j, inward at i: both along the segment
@@ -113,6 +149,11 @@ class AntipodalGenerator:
         axis[flip] *= -1.0
         center = (p[i] + p[j]) / 2.0
         width = np.abs(np.einsum("ij,ij->i", seg, axis))
+        if self.sampling == "diverse":
+            pick = self.diverse(center, axis, n_pairs, rng)
+        else:
+            pick = rng.choice(len(i), size=n_pairs, replace=False)
+        axis, center, width, quality = axis[pick], center[pick], width[pick], quality[pick]
 
         # Approach basis in the plane normal to the closing axis: b1 = the preferred approach projected.
         pref = np.asarray(request.preferred_approach, dtype=float)

@@ -112,6 +112,28 @@ def split_boxes(low: np.ndarray, high: np.ndarray, max_edge: float) -> tuple[np.
     return np.concatenate(out_lo, axis=1), np.concatenate(out_hi, axis=1)
 
 
+def _hits(
+    tree: cKDTree, pts: np.ndarray, poses: np.ndarray, low: np.ndarray, high: np.ndarray
+) -> np.ndarray:
+    """(P,) bool: some point of ``pts`` (indexed by ``tree``) lies in some (P, B, 3) box of each pose."""
+    n_b = low.shape[1]
+    R, t = poses[:, :3, :3], poses[:, :3, 3]
+    radius = np.linalg.norm(high - low, axis=2).ravel() / 2.0
+    c_world = np.einsum("pij,pbj->pbi", R, (low + high) / 2.0) + t[:, None, :]
+    found = tree.query_ball_point(c_world.reshape(-1, 3), radius, return_sorted=False, workers=-1)
+    counts = np.fromiter(map(len, found), dtype=np.int64, count=len(found))
+    hits = np.zeros(len(poses), dtype=bool)
+    if counts.sum() == 0:
+        return hits
+    idx = np.fromiter(itertools.chain.from_iterable(found), dtype=np.int64, count=int(counts.sum()))
+    sphere = np.repeat(np.arange(len(found)), counts)
+    pose, box = sphere // n_b, sphere % n_b
+    local = np.einsum("kj,kji->ki", pts[idx] - t[pose], R[pose])  # R^T (p - t)
+    inside = np.all((local >= low[pose, box]) & (local <= high[pose, box]), axis=1)
+    hits[np.unique(pose[inside])] = True
+    return hits
+
+
 def collision_free(
     poses: np.ndarray,
     widths: np.ndarray,
@@ -122,8 +144,9 @@ def collision_free(
 ) -> np.ndarray:
     """Which grasps keep every scene point out of the gripper's boxes.
 
-    Each box (split into pieces with edges <= ``max_edge``) is culled with a k-d tree ball query
-    around its bounding sphere, then the points found are tested exactly in the gripper frame.
+    Each box (split into pieces with edges <= ``max_edge``) is culled with a k-d tree ball query around its
+    bounding sphere, then the points found are tested exactly in the gripper frame. The fingers are tested first
+    and the hand only for the poses whose fingers are free.
 
     Args:
         poses: (P, 4, 4) world-frame TCP poses (columns closing, z x closing, approach).
@@ -148,21 +171,12 @@ def collision_free(
     pts = pts[np.all((pts >= t.min(axis=0) - reach) & (pts <= t.max(axis=0) + reach), axis=1)]
     if len(pts) == 0:
         return free
-    low, high = split_boxes(*model.boxes(widths), max_edge)  # (P, B, 3)
-    n_b = low.shape[1]
-    R = poses[:, :3, :3]
-    c_local = (low + high) / 2.0
-    radius = np.linalg.norm(high - low, axis=2).ravel() / 2.0
-    c_world = np.einsum("pij,pbj->pbi", R, c_local) + t[:, None, :]
     tree = cKDTree(pts)
-    found = tree.query_ball_point(c_world.reshape(-1, 3), radius, return_sorted=False, workers=-1)
-    counts = np.fromiter(map(len, found), dtype=np.int64, count=len(found))
-    if counts.sum() == 0:
-        return free
-    idx = np.fromiter(itertools.chain.from_iterable(found), dtype=np.int64, count=int(counts.sum()))
-    sphere = np.repeat(np.arange(len(found)), counts)
-    pose, box = sphere // n_b, sphere % n_b
-    local = np.einsum("kj,kji->ki", pts[idx] - t[pose], R[pose])  # R^T (p - t)
-    hit = np.all((local >= low[pose, box]) & (local <= high[pose, box]), axis=1)
-    free[np.unique(pose[hit])] = False
+    low, high = model.boxes(widths)  # (P, B, 3): the four finger boxes first
+    for group in (slice(0, 4), slice(4, None)):
+        todo = np.flatnonzero(free)
+        if len(todo) == 0:
+            break
+        g_lo, g_hi = split_boxes(low[todo, group], high[todo, group], max_edge)
+        free[todo[_hits(tree, pts, poses[todo], g_lo, g_hi)]] = False
     return free
