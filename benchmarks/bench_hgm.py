@@ -50,7 +50,7 @@ def main() -> None:
     qadr = {n: m.jnt_qposadr[m.body_jntadr[world.entity_bodies(n)[0]]] for n in BLOCKS}
     hgm = HGM(HGMConfig())
     rng = np.random.default_rng(args.seed)
-    t_fuse, t_grasp, errors, failures, sizes = [], [], [], 0, []
+    t_fuse, t_grasp, errors, scores, failures, sizes = [], [], [], [], 0, []
     for _ in range(args.scenes):
         # Random non-overlapping placements in front of the robot.
         placed: list[np.ndarray] = []
@@ -89,6 +89,7 @@ def main() -> None:
             t_grasp.append(t2 - t1)
             sizes.append(len(cloud))
         errors.append(np.linalg.norm(g.pose[:3, 3] - d.xpos[world.entity_bodies("target")[0]]))
+        scores.append(g.score)
     world.close()
 
     ms = lambda xs: 1000.0 * float(np.median(xs))  # noqa: E731
@@ -99,7 +100,9 @@ def main() -> None:
     print(f"  grasp:       median {ms(t_grasp):6.1f} ms   (max {1000 * max(t_grasp):6.1f})")
     print(f"  total:       median {ms(np.add(t_fuse, t_grasp)):6.1f} ms")
     if errors:
-        print(f"  grasp centre to cube centre: median {1000 * np.median(errors):.1f} mm, "
+        print(f"  grasp centre to the pointed centre (Grasp.score): median {1000 * np.median(scores):.1f} mm, "
+              f"max {1000 * max(scores):.1f} mm")
+        print(f"  grasp TCP to the true cube centre: median {1000 * np.median(errors):.1f} mm, "
               f"max {1000 * max(errors):.1f} mm; failures {failures}/{args.scenes}")
 
 
