@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from hiwe.env import TaskEnv
-from hiwe.errors import HiWEError, PlanValidationError
+from hiwe.errors import HiWEError, MotionError, PlanValidationError
 from hiwe.geometry.lifting import lift_scene
 from hiwe.geometry.rotations import gripper_rotation, pose, yaw_of
 from hiwe.grasping.hgm import HGM, HGMConfig
@@ -248,12 +248,18 @@ class HiWEAgent:
             R = T[:3, :3] if step.approach is None else gripper_rotation(step.approach, step.yaw_deg or 0.0)
             target = pose(R, step.position)
             t_plan = time.perf_counter()
+            fallback = ""
             with timer("motion_plan"):
+                checker = CollisionChecker(world, ignore_movable=step.linear)
+                traj = None
                 if step.linear:
-                    checker = CollisionChecker(world, ignore_movable=True)
-                    traj = plan_linear_path(world.model, checker, world.q, target)
-                else:
-                    checker = CollisionChecker(world)
+                    try:
+                        traj = plan_linear_path(world.model, checker, world.q, target)
+                    except MotionError as e:
+                        # The straight line crosses a joint limit or singularity: go there in joint space
+                        # instead (same checker), and say so in the segment record.
+                        fallback = f"linear move not followable ({e}); joint-space path used"
+                if traj is None:
                     q_goal = solve_ik(world.model, target, world.q, rng=rng, allow_flip=True,
                                       is_valid=checker.is_valid)
                     traj = plan_joint_path(checker, world.q, q_goal, timeout_s=mc.rrt_timeout_s,
@@ -268,4 +274,4 @@ class HiWEAgent:
                 "step": k + 1, "planner": traj.planner, "n": len(traj.q), "tcp_error_m": round(err, 4),
                 "plan_s": round(t_plan, 4), "exec_wall_s": round(time.perf_counter() - t_exec, 4),
                 "exec_sim_s": round(world.data.time - sim0, 4),
-            })
+            } | ({"fallback": fallback} if fallback else {}))

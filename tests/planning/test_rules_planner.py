@@ -70,7 +70,7 @@ def test_pick_and_lift_plan(planner, scenes, instruction, distractors_as):
     np.testing.assert_allclose(pre.position[:2], grasp.position[:2])
     np.testing.assert_allclose(pre.approach, DOWN)
     np.testing.assert_allclose(grasp.approach, DOWN)
-    assert lift.linear and lift.position[2] == pytest.approx(0.25)
+    assert lift.linear and lift.position[2] == pytest.approx(0.15)
     np.testing.assert_allclose(lift.position[:2], grasp.position[:2])
 
 
@@ -142,7 +142,7 @@ def test_put_block_is_a_pick_and_place(planner, scenes, instruction):
     pre, grasp, lift, above, place, retreat = plan.waypoints
     block, target = sc.object("block"), sc.object("target")
     assert grasp.grasp == "block" and np.linalg.norm(grasp.position[:2] - block.center[:2]) < 0.01
-    assert lift.position[2] >= 0.25 and lift.linear
+    assert lift.position[2] >= 0.15 and lift.linear
     for w in (above, place, retreat):
         assert np.linalg.norm(w.position[:2] - target.center[:2]) < 0.01
     # the block (resting on the table, bottom = grasp z below the TCP) is released 1 cm above the target surface
@@ -165,7 +165,7 @@ def test_put_block_carries_over_obstacles(planner, scenes):
     assert above.position[2] == pytest.approx(lift.position[2])
     # an obstacle far from the path changes nothing
     far = put_scene(scenes, PUT_BLOCK[0], obstacles=wall + [0, 0, 0] - [0.35, 0, 0])
-    assert planner.plan(far).waypoints[2].position[2] == pytest.approx(0.25)
+    assert planner.plan(far).waypoints[2].position[2] == pytest.approx(0.15)
 
 
 def test_put_block_push_skill(scenes):
@@ -223,9 +223,9 @@ def test_objects_outside_the_workspace_raise_instead_of_clamping(planner, scenes
         planner.plan(put_scene(scenes, PUT_BLOCK[0], target_xy=(0.45, 0.60)))
     with pytest.raises(OutOfWorkspaceError, match="'red block'"):
         planner.plan(pick_scene(scenes, PICK_AND_LIFT[0], red_xy=(0.80, 0.0)))
-    # a workspace too low for the lift: the lift waypoint is refused, not pulled down
-    with pytest.raises(OutOfWorkspaceError, match="z must be <= 0.200"):
-        planner.plan(replace(pick_scene(scenes, PICK_AND_LIFT[0]), workspace=Workspace(high=(0.75, 0.45, 0.20))))
+    # a workspace too low for the pre-grasp and the lift: refused, not pulled down
+    with pytest.raises(OutOfWorkspaceError, match="z must be <= 0.120"):
+        planner.plan(replace(pick_scene(scenes, PICK_AND_LIFT[0]), workspace=Workspace(high=(0.75, 0.45, 0.12))))
 
 
 @pytest.mark.parametrize(

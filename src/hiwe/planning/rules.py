@@ -9,7 +9,7 @@ Skills (the instruction picks one; see :func:`parse_instruction`):
 
 - **pick-and-lift** ("pick up the red block and lift it up to the target", "grasp the red block to the target",
   "lift the red block up to the target", "pick up the red cup"): open, go 0.10 m above the object's top, descend
-  (linear) to the grasp point with ``grasp=``, close, lift straight up to z = 0.25 m.
+  (linear) to the grasp point with ``grasp=``, close, lift straight up to z = 0.15 m.
 - **put** ("slide the block to target", "push the block until it is sitting on top of the target", ...; all
   Put_block / Push_block instructions): by default pick and place (``put_skill="pick_and_place"``): grasp as
   above, lift, carry above the target's centre (high enough to clear obstacle points on the way), lower until the
@@ -234,7 +234,8 @@ class RulesPlanner(Planner):
 
     Args (keyword only; metres unless stated):
         pregrasp_height: height of the pre-grasp waypoint above the object's top.
-        lift_z: absolute TCP height after lifting (pick-and-lift; the minimum carry height of put).
+        lift_z: absolute TCP height after lifting (pick-and-lift; the minimum carry height of put). 0.15 m: a
+            top-down Panda cannot hold its TCP above ~0.2 m closer than ~0.22 m to its base.
         typical_height: typical graspable height; the grasp is half of it below the object's top.
         min_grasp_z: lowest grasp TCP height above the table.
         place_clearance: gap between the carried block's bottom and the target's top surface when opening.
@@ -249,7 +250,7 @@ class RulesPlanner(Planner):
         self,
         *,
         pregrasp_height: float = 0.10,
-        lift_z: float = 0.25,
+        lift_z: float = 0.15,
         typical_height: float = 0.05,
         min_grasp_z: float = 0.015,
         place_clearance: float = 0.01,
