@@ -56,15 +56,21 @@ class CameraFrame:
     id_to_name: dict[int, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        from hiwe.errors import ObservationError  # errors imports this module
+
+        if np.ndim(self.depth) != 2:
+            raise ObservationError(f"camera {self.name}: depth must be (H, W), got shape {np.shape(self.depth)}")
         h, w = self.depth.shape
         if self.rgb.shape != (h, w, 3) or self.rgb.dtype != np.uint8:
-            raise ValueError(f"camera {self.name}: rgb must be ({h}, {w}, 3) uint8, got {self.rgb.shape} {self.rgb.dtype}")
+            raise ObservationError(
+                f"camera {self.name}: rgb must be ({h}, {w}, 3) uint8, got {self.rgb.shape} {self.rgb.dtype}"
+            )
         if self.depth.dtype != np.float32:
-            raise ValueError(f"camera {self.name}: depth must be float32 metres, got {self.depth.dtype}")
+            raise ObservationError(f"camera {self.name}: depth must be float32 metres, got {self.depth.dtype}")
         if self.K.shape != (3, 3) or self.T_world_camera.shape != (4, 4):
-            raise ValueError(f"camera {self.name}: K must be 3x3 and T_world_camera 4x4")
+            raise ObservationError(f"camera {self.name}: K must be 3x3 and T_world_camera 4x4")
         if self.segmentation is not None and self.segmentation.shape != (h, w):
-            raise ValueError(f"camera {self.name}: segmentation must be ({h}, {w})")
+            raise ObservationError(f"camera {self.name}: segmentation must be ({h}, {w})")
         for a in (self.rgb, self.depth, self.K, self.T_world_camera, self.segmentation):
             if a is not None:
                 _readonly(a)

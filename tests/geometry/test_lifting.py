@@ -79,3 +79,15 @@ def test_quaternion_round_trip_and_gripper_yaw():
         assert np.isclose(yaw_of(G), yaw, atol=1e-6)
     down = gripper_rotation(np.array([0, 0, -1.0]), 0.0)
     assert np.allclose(down[:, 0], [0, 1, 0])
+
+
+def test_malformed_camera_frames_raise_observation_errors():
+    from hiwe.errors import ObservationError
+
+    good = np.zeros((4, 4), np.float32)
+    with pytest.raises(ObservationError, match="rgb must be"):
+        CameraFrame("front", np.zeros((4, 5, 3), np.uint8), good, K, np.eye(4))
+    with pytest.raises(ObservationError, match="float32"):
+        CameraFrame("front", np.zeros((4, 4, 3), np.uint8), good.astype(np.float64), K, np.eye(4))
+    with pytest.raises(ObservationError, match="4x4"):
+        CameraFrame("front", np.zeros((4, 4, 3), np.uint8), good, K, np.eye(3))
