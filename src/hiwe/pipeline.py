@@ -15,14 +15,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from hiwe.env import TaskEnv
-from hiwe.errors import HiWEError, MotionError, PlanValidationError
+from hiwe.errors import HiWEError, PlanValidationError
 from hiwe.geometry.lifting import lift_scene
-from hiwe.geometry.rotations import gripper_rotation, pose, yaw_of
+from hiwe.geometry.rotations import yaw_of
 from hiwe.grasping.hgm import HGM, HGMConfig
+from hiwe.motion.plan_executor import MotionConfig
 from hiwe.perception import POINTERS
 from hiwe.types import (
     EpisodeResult,
-    GripperCommand,
     ObjectPoints2D,
     Observation,
     Plan,
@@ -48,14 +48,6 @@ class PlannerConfig:
 
     backend: str = field(default="rules", metadata={"help": "planner backend (rules = scripted, non-LLM)"})
     obstacles: bool = field(default=True, metadata={"help": "give the planner obstacle points"})
-
-
-@dataclass
-class MotionConfig:
-    """Motion generation and execution."""
-
-    max_joint_speed: float = field(default=1.0, metadata={"help": "rad/s"})
-    rrt_timeout_s: float = field(default=2.0, metadata={"help": "RRTConnect time limit per segment, s"})
 
 
 @dataclass
@@ -229,49 +221,8 @@ class HiWEAgent:
 
     # --- motion -------------------------------------------------------------------------------------------
     def _execute(self, plan: Plan, env: TaskEnv, rng, timer: _Timer, frame_cb, frame_every: int, art: dict) -> None:
-        from hiwe.motion.collision import CollisionChecker
-        from hiwe.motion.executor import actuate_gripper, execute_trajectory
-        from hiwe.motion.ik import solve_ik
-        from hiwe.motion.planner import plan_joint_path, plan_linear_path
+        from hiwe.motion.plan_executor import execute_plan
 
-        world = env.world
-        mc = self.config.motion
-        segments = []
-        art["segments"] = segments
-        for k, step in enumerate(plan.steps):
-            if isinstance(step, GripperCommand):
-                with timer("motion_execute"):
-                    actuate_gripper(world, step == GripperCommand.OPEN, on_step=frame_cb, frame_every=frame_every)
-                segments.append({"step": k + 1, "gripper": step.value, "width": round(world.finger_width(), 4)})
-                continue
-            T = world.tcp_pose()
-            R = T[:3, :3] if step.approach is None else gripper_rotation(step.approach, step.yaw_deg or 0.0)
-            target = pose(R, step.position)
-            t_plan = time.perf_counter()
-            fallback = ""
-            with timer("motion_plan"):
-                checker = CollisionChecker(world, ignore_movable=step.linear)
-                traj = None
-                if step.linear:
-                    try:
-                        traj = plan_linear_path(world.model, checker, world.q, target)
-                    except MotionError as e:
-                        # The straight line crosses a joint limit or singularity: go there in joint space
-                        # instead (same checker), and say so in the segment record.
-                        fallback = f"linear move not followable ({e}); joint-space path used"
-                if traj is None:
-                    q_goal = solve_ik(world.model, target, world.q, rng=rng, allow_flip=True,
-                                      is_valid=checker.is_valid)
-                    traj = plan_joint_path(checker, world.q, q_goal, timeout_s=mc.rrt_timeout_s,
-                                           seed=int(rng.integers(2**31)))
-            t_plan = time.perf_counter() - t_plan
-            t_exec, sim0 = time.perf_counter(), world.data.time
-            with timer("motion_execute"):
-                execute_trajectory(world, traj, max_joint_speed=mc.max_joint_speed, on_step=frame_cb,
-                                   frame_every=frame_every)
-            err = float(np.linalg.norm(world.tcp_pose()[:3, 3] - step.position))
-            segments.append({
-                "step": k + 1, "planner": traj.planner, "n": len(traj.q), "tcp_error_m": round(err, 4),
-                "plan_s": round(t_plan, 4), "exec_wall_s": round(time.perf_counter() - t_exec, 4),
-                "exec_sim_s": round(world.data.time - sim0, 4),
-            } | ({"fallback": fallback} if fallback else {}))
+        art["segments"] = []
+        execute_plan(env.world, plan, self.config.motion, rng=rng, timer=timer, on_step=frame_cb,
+                     frame_every=frame_every, segments=art["segments"])

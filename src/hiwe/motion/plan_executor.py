@@ -1,0 +1,101 @@
+"""Execute a validated :class:`~hiwe.types.Plan` on the simulated arm: IK + path planning + execution per step.
+
+The same function runs the agent's plans and the tasks' scripted reference solutions, so both go through one
+motion stack. Waypoints without an orientation keep the current one; ``linear`` waypoints follow a straight TCP
+line (contacts with movable objects allowed) and fall back to a joint-space path, recorded, when the line
+crosses a joint limit or singularity.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hiwe.errors import MotionError
+from hiwe.geometry.rotations import gripper_rotation, pose
+from hiwe.motion.collision import CollisionChecker
+from hiwe.motion.executor import actuate_gripper, execute_trajectory
+from hiwe.motion.ik import solve_ik
+from hiwe.motion.planner import plan_joint_path, plan_linear_path
+from hiwe.sim.world import World
+from hiwe.types import GripperCommand, Plan
+
+
+@dataclass
+class MotionConfig:
+    """Motion generation and execution."""
+
+    max_joint_speed: float = field(default=1.0, metadata={"help": "rad/s"})
+    rrt_timeout_s: float = field(default=2.0, metadata={"help": "RRTConnect time limit per segment, s"})
+
+
+def execute_plan(
+    world: World,
+    plan: Plan,
+    config: MotionConfig | None = None,
+    *,
+    rng: np.random.Generator,
+    timer: Callable[[str], AbstractContextManager] | None = None,
+    on_step: Callable[[World], None] | None = None,
+    frame_every: int = 25,
+    segments: list[dict] | None = None,
+) -> list[dict]:
+    """Run every step of ``plan`` on ``world``.
+
+    Args:
+        world: the simulated world (its arm moves; physics advances).
+        plan: a validated plan (world frame, metres).
+        config: speeds and planning budgets.
+        rng: IK restarts and RRTConnect seeds come from it (the episode's generator).
+        timer: ``timer(key)`` context manager accumulating wall time under ``motion_plan`` / ``motion_execute``.
+        on_step: called every ``frame_every`` physics steps (video frames).
+        segments: list to append one record per step to (kept even when a step raises).
+
+    Returns:
+        The per-step records: planner used, path length, TCP error (m), plan and execution times.
+
+    Raises:
+        MotionError (IKError, MotionPlanningError, ExecutionError): the step that failed; earlier steps ran.
+    """
+    cfg = config or MotionConfig()
+    tm = timer or (lambda _key: nullcontext())
+    segments = [] if segments is None else segments
+    for k, step in enumerate(plan.steps):
+        if isinstance(step, GripperCommand):
+            with tm("motion_execute"):
+                actuate_gripper(world, step == GripperCommand.OPEN, on_step=on_step, frame_every=frame_every)
+            segments.append({"step": k + 1, "gripper": step.value, "width": round(world.finger_width(), 4)})
+            continue
+        T = world.tcp_pose()
+        R = T[:3, :3] if step.approach is None else gripper_rotation(step.approach, step.yaw_deg or 0.0)
+        target = pose(R, step.position)
+        t_plan = time.perf_counter()
+        fallback = ""
+        with tm("motion_plan"):
+            checker = CollisionChecker(world, ignore_movable=step.linear)
+            traj = None
+            if step.linear:
+                try:
+                    traj = plan_linear_path(world.model, checker, world.q, target)
+                except MotionError as e:
+                    fallback = f"linear move not followable ({e}); joint-space path used"
+            if traj is None:
+                q_goal = solve_ik(world.model, target, world.q, rng=rng, allow_flip=True, is_valid=checker.is_valid)
+                traj = plan_joint_path(checker, world.q, q_goal, timeout_s=cfg.rrt_timeout_s,
+                                       seed=int(rng.integers(2**31)))
+        t_plan = time.perf_counter() - t_plan
+        t_exec, sim0 = time.perf_counter(), world.data.time
+        with tm("motion_execute"):
+            execute_trajectory(world, traj, max_joint_speed=cfg.max_joint_speed, on_step=on_step,
+                               frame_every=frame_every)
+        err = float(np.linalg.norm(world.tcp_pose()[:3, 3] - step.position))
+        segments.append({
+            "step": k + 1, "planner": traj.planner, "n": len(traj.q), "tcp_error_m": round(err, 4),
+            "plan_s": round(t_plan, 4), "exec_wall_s": round(time.perf_counter() - t_exec, 4),
+            "exec_sim_s": round(world.data.time - sim0, 4),
+        } | ({"fallback": fallback} if fallback else {}))
+    return segments
