@@ -30,6 +30,7 @@ class RunConfig:
     task: str = field(default="pick_and_lift", metadata={"help": "task name (hiwe tasks lists them)"})
     seed: int = field(default=0, metadata={"help": "episode seed"})
     instruction: str | None = field(default=None, metadata={"help": "your own instruction (overrides the task's)"})
+    grasp_mode: str = field(default="friction", metadata={"help": "friction | attach (RLBench's weld-on-close)"})
     video: bool = field(default=True, metadata={"help": "write an mp4 of the front camera"})
     output_dir: str = field(default="outputs", metadata={"help": "where results go"})
     pointer: PointerConfig = field(default_factory=PointerConfig)
@@ -57,16 +58,17 @@ def timing_table(timings: dict[str, float], sim_time: float) -> str:
 def cmd_run(ns: argparse.Namespace) -> int:
     from hiwe.env import TaskEnv
     from hiwe.pipeline import HiWEAgent
+    from hiwe.sim.world import WorldConfig
     from hiwe.viz import VideoRecorder, draw_points
 
     cfg: RunConfig = from_args(RunConfig, ns, ns.config)
     out = Path(cfg.output_dir) / f"{cfg.task}_seed{cfg.seed}"
-    env = TaskEnv(cfg.task)
+    env = TaskEnv(cfg.task, WorldConfig(grasp_mode=cfg.grasp_mode))
     try:
         agent = HiWEAgent(cfg.agent())
         rec = VideoRecorder(fps=20) if cfg.video else None
-        print(f"task {cfg.task}  seed {cfg.seed}  pointer {cfg.pointer.backend}  planner {cfg.planner.backend}",
-              flush=True)
+        print(f"task {cfg.task}  seed {cfg.seed}  pointer {cfg.pointer.backend}  planner {cfg.planner.backend}  "
+              f"grasp mode {cfg.grasp_mode}", flush=True)
         result, art = agent.run_episode(env, cfg.seed, instruction=cfg.instruction,
                                         on_frame=rec.add if rec else None)
     finally:
@@ -109,6 +111,22 @@ def cmd_tasks(ns: argparse.Namespace) -> int:
         print(name)
         for ins in cls.instructions:
             print(f"    {ins}")
+    if ns.render:
+        from PIL import Image
+
+        from hiwe.env import TaskEnv
+
+        out = Path(ns.render)
+        out.mkdir(parents=True, exist_ok=True)
+        for name in TASKS.names():
+            env = TaskEnv(name)
+            try:
+                env.reset(ns.seed)
+                path = out / f"{name}.png"
+                Image.fromarray(env.world.render_rgb("front")).save(path)
+            finally:
+                env.close()
+            print(f"wrote {path}")
     return 0
 
 
@@ -120,6 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_arguments(run, RunConfig)
     run.set_defaults(func=cmd_run)
     tasks = sub.add_parser("tasks", help="list tasks and their instructions")
+    tasks.add_argument("--render", metavar="DIR", help="also write a front-camera picture of each task to DIR")
+    tasks.add_argument("--seed", type=int, default=0, help="episode seed of the rendered scenes")
     tasks.set_defaults(func=cmd_tasks)
     return p
 

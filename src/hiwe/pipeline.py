@@ -167,6 +167,7 @@ class HiWEAgent:
         if failed_stage is None and not success:
             reason = f"task check failed: {ev.get('reason', '')}"
         info = {k: v for k, v in ev.items() if k != "success"}
+        info["grasp_mode"] = env.world.config.grasp_mode
         if "pointed" in art:
             info["pointer_answer"] = art["pointed"].raw_text
         if "plan" in art:

@@ -71,3 +71,66 @@ def test_unknown_task_lists_the_valid_names():
     with pytest.raises(UnknownNameError) as e:
         TaskEnv("fly_to_the_moon")
     assert "pick_and_lift" in str(e.value) and "put_block" in str(e.value)
+
+
+@pytest.mark.parametrize("mode", ["friction", "attach"])
+@pytest.mark.parametrize("task", TASKS.names())
+def test_the_privileged_reference_solution_succeeds(task, mode):
+    from hiwe.sim.world import WorldConfig
+    from hiwe.tasks.reference import run_reference
+
+    env = TaskEnv(task, WorldConfig(grasp_mode=mode))
+    try:
+        results = [run_reference(env, seed) for seed in (0, 1)]
+    finally:
+        env.close()
+    for r in results:
+        assert r["success"], f"{task} ({mode}) seed {r['seed']}: {r['failed_stage']} {r['reason']}"
+        assert r["grasp_mode"] == mode
+
+
+def test_attach_mode_welds_a_graspable_object_and_releases_it_on_open():
+    from hiwe.motion.plan_executor import execute_plan
+    from hiwe.sim.world import WorldConfig
+
+    env = TaskEnv("pick_and_lift", WorldConfig(grasp_mode="attach"))
+    try:
+        env.reset(0)
+        w = env.world
+        plan = env.task.reference_plan(w)
+        execute_plan(w, plan, rng=np.random.default_rng(0))
+        assert w.attached == "red block"
+        tcp = w.tcp_pose()
+        rel = np.linalg.inv(tcp) @ np.r_[env.task.pose_of(w, "red block")[0], 1.0]
+        w.step(500)  # held still: the weld keeps the block's pose in the hand
+        rel2 = np.linalg.inv(w.tcp_pose()) @ np.r_[env.task.pose_of(w, "red block")[0], 1.0]
+        assert np.linalg.norm(rel2 - rel) < 2e-3
+        w.set_gripper(True)
+        w.step(500)
+        assert w.attached is None and env.task.pose_of(w, "red block")[0][2] < 0.03  # it fell back to the table
+    finally:
+        env.close()
+
+
+def test_attach_mode_never_welds_a_non_graspable_object():
+    from hiwe.sim.world import WorldConfig
+
+    env = TaskEnv("push_block", WorldConfig(grasp_mode="attach"))
+    try:
+        env.reset(0)
+        assert env.world.graspable == [] and env.world.model.neq == 0
+    finally:
+        env.close()
+
+
+def test_hiwe_tasks_lists_instructions_and_renders_a_picture_per_task(tmp_path, capsys):
+    from PIL import Image
+
+    from hiwe.cli import main
+
+    assert main(["tasks", "--render", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for name in TASKS.names():
+        assert name in out and TASKS.get(name).instructions[0] in out
+        img = np.asarray(Image.open(tmp_path / f"{name}.png"))
+        assert img.shape == (256, 256, 3) and img.std() > 10

@@ -1,0 +1,1 @@
+"""Simulation: the MuJoCo world (MjSpec composition), cameras, robot, grasp mechanics."""

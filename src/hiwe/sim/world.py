@@ -64,6 +64,11 @@ def _close_live_worlds() -> None:
         w.close()
 
 
+GRASP_MODES = ("friction", "attach")
+#: RLBench's attach box between the fingers, half sizes in the TCP frame (closing axis, width, approach), m.
+ATTACH_HALF = (0.05, 0.01, 0.0225)
+_HAND_BODY = "panda/gripper/right_gripper"
+
 CAMERA_NAMES = ("front", "left_shoulder", "right_shoulder", "wrist")
 _NEAR, _FAR = 0.01, 4.5
 
@@ -83,6 +88,9 @@ class WorldConfig:
     """World options.
 
     Attributes:
+        grasp_mode: ``friction`` (physical grasps only) or ``attach`` (RLBench's "magic" grasp: on close, a
+            graspable object overlapping a 10 x 2 x 4.5 cm box between the fingers is welded to the hand, and
+            released on open; friction still acts).
         image_size: square camera resolution, pixels.
         cameras: which cameras to render.
         timestep: physics step, seconds.
@@ -93,6 +101,13 @@ class WorldConfig:
     cameras: tuple[str, ...] = CAMERA_NAMES
     timestep: float = 0.002
     segmentation: bool = True
+    grasp_mode: str = "friction"
+
+    def __post_init__(self) -> None:
+        if self.grasp_mode not in GRASP_MODES:
+            from hiwe.errors import ConfigError
+
+            raise ConfigError(f"grasp_mode must be one of {GRASP_MODES}, got {self.grasp_mode!r}")
 
 
 @dataclass
@@ -108,6 +123,7 @@ class WorldBuilder:
         self.config = config or WorldConfig()
         self.spec = mujoco.MjSpec()
         self.entities: dict[str, EntitySpec] = {}
+        self.graspable: list[str] = []
         s = self.spec
         s.option.timestep = self.config.timestep
         # Implicit-in-velocity integration: with Euler the stiff arm servos chatter and never come to rest.
@@ -186,10 +202,24 @@ class WorldBuilder:
         ent.body_names.append(name)
         return body
 
+    def set_graspable(self, entity: str) -> None:
+        """Mark ``entity`` (whose first body must be free) as graspable: in ``attach`` mode it can be welded."""
+        if entity not in self.graspable:
+            self.graspable.append(entity)
+
     def build(self) -> World:
         """Compile the spec into a :class:`World`."""
+        if self.config.grasp_mode == "attach":
+            hand = self.spec.body(_HAND_BODY)
+            hand.add_geom(name="attach_zone", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(ATTACH_HALF),
+                          pos=[0, 0, 0.0934], contype=0, conaffinity=0, group=5, rgba=[1, 0, 1, 0.2])
+            for ent in self.graspable:
+                self.spec.add_equality(name=f"attach/{ent}", type=mujoco.mjtEq.mjEQ_WELD,
+                                       objtype=mujoco.mjtObj.mjOBJ_BODY, name1=_HAND_BODY,
+                                       name2=self.entities[ent].body_names[0], active=False)
         model = self.spec.compile()
-        return World(model, self.config, {k: list(v.body_names) for k, v in self.entities.items()})
+        return World(model, self.config, {k: list(v.body_names) for k, v in self.entities.items()},
+                     graspable=list(self.graspable))
 
 
 class World:
@@ -201,7 +231,8 @@ class World:
         entity_ids: entity name -> instance id used in segmentation images (``table`` = 0, ``robot`` = 1).
     """
 
-    def __init__(self, model: mujoco.MjModel, config: WorldConfig, entity_bodies: dict[str, list[str]]) -> None:
+    def __init__(self, model: mujoco.MjModel, config: WorldConfig, entity_bodies: dict[str, list[str]],
+                 graspable: list[str] | None = None) -> None:
         self.model = model
         self.data = mujoco.MjData(model)
         self.config = config
@@ -233,6 +264,11 @@ class World:
         self.geom_entity = body_entity[m.geom_bodyid].astype(np.int32)
         self.id_to_name = {v: k for k, v in self.entity_ids.items()}
         self.robot_geoms = np.flatnonzero(self.geom_entity == 1)
+        self.graspable = list(graspable or [])
+        self.attached: str | None = None
+        self._attach_eq = {e: model.equality(f"attach/{e}").id for e in self.graspable} if config.grasp_mode == \
+            "attach" else {}
+        self._attach_geom = model.geom("attach_zone").id if self._attach_eq else -1
         self._renderer: mujoco.Renderer | None = None
         self._vopt = mujoco.MjvOption()
         self._vopt.sitegroup[:] = 0
@@ -246,6 +282,8 @@ class World:
         self.data.qvel[:] = 0.0
         self.data.qpos[self.finger_qpos] = [FINGER_OPEN, -FINGER_OPEN]
         self.data.ctrl[self.arm_act] = q
+        self.data.eq_active[:] = 0
+        self.attached = None
         self.set_gripper(True)
         mujoco.mj_forward(self.model, self.data)
 
@@ -271,6 +309,36 @@ class World:
         self.gripper_open = bool(open_)
         target = FINGER_OPEN if open_ else 0.0
         self.data.ctrl[self.finger_act] = [target, -target]
+        if self._attach_eq:
+            if open_:
+                self._release()
+            else:
+                self._try_attach()
+
+    def _release(self) -> None:
+        for eq in self._attach_eq.values():
+            self.data.eq_active[eq] = 0
+        self.attached = None
+
+    def _try_attach(self) -> None:
+        """Attach mode: weld the first graspable object overlapping the attach box to the hand, as it is now."""
+        m, d = self.model, self.data
+        mujoco.mj_forward(m, d)
+        fromto = np.zeros(6)
+        for ent, eq in self._attach_eq.items():
+            eid = self.entity_ids[ent]
+            for g in np.flatnonzero(self.geom_entity == eid):
+                if mujoco.mj_geomDistance(m, d, self._attach_geom, int(g), 0.01, fromto) <= 0.0:
+                    b1, b2 = m.eq_obj1id[eq], m.eq_obj2id[eq]
+                    R1, p1 = d.xmat[b1].reshape(3, 3), d.xpos[b1]
+                    R2, p2 = d.xmat[b2].reshape(3, 3), d.xpos[b2]
+                    m.eq_data[eq, 0:3] = 0.0  # anchor: body2's origin
+                    m.eq_data[eq, 3:6] = R1.T @ (p2 - p1)  # body2's pose in body1's frame
+                    m.eq_data[eq, 6:10] = mat_to_quat(R1.T @ R2)
+                    m.eq_data[eq, 10] = 1.0
+                    d.eq_active[eq] = 1
+                    self.attached = ent
+                    return
 
     def set_arm_target(self, q: np.ndarray) -> None:
         """Set the arm servo set-points, radians (7,)."""

@@ -22,6 +22,7 @@ import numpy as np
 
 from hiwe.geometry.rotations import yaw_quat
 from hiwe.sim.world import World, WorldBuilder
+from hiwe.types import Plan, Workspace
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,7 @@ class BoxObject:
     mass: float = 0.1
     free: bool = True
     collides: bool = True
+    graspable: bool = False
     friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
 
 
@@ -62,6 +64,32 @@ class Task:
         """Judge the current state: ``{"success": bool, "reason": str, ...}`` (reason says what failed)."""
         raise NotImplementedError
 
+    def reference_plan(self, world: World) -> Plan:
+        """PRIVILEGED scripted solution from the true object poses (proof that the task is solvable).
+
+        Written in the plan protocol and executed by the same motion stack as the agent's plans
+        (:func:`hiwe.tasks.reference.run_reference`). Never used by the agent.
+        """
+        raise NotImplementedError(f"task {self.name} has no reference solution")
+
+    @staticmethod
+    def plan_from_lines(lines: list[str]) -> Plan:
+        """Parse protocol lines (``move x y z approach=down yaw=..``, ``open``, ``close``) into a validated Plan."""
+        from hiwe.planning.protocol import parse_plan
+
+        return parse_plan("\n".join(lines), Workspace())
+
+    @staticmethod
+    def top_down_yaw(box_yaw: float) -> float:
+        """Degrees, for a top-down grasp closing across the faces of a box turned ``box_yaw`` rad about z.
+
+        With approach ``down`` the fingers close along (sin a, cos a, 0) (see
+        :func:`hiwe.geometry.rotations.gripper_rotation`); the box's faces are normal to (cos t, sin t) and
+        (-sin t, cos t). Returns the equivalent yaw of smallest magnitude (boxes are 90-degree symmetric).
+        """
+        a = 90.0 - np.rad2deg(box_yaw)
+        return float((a + 45.0) % 90.0 - 45.0)
+
     def sample_instruction(self, rng: np.random.Generator) -> str:
         """One of :attr:`instructions`, chosen by ``rng``."""
         return str(self.instructions[int(rng.integers(len(self.instructions)))])
@@ -80,6 +108,8 @@ class Task:
         if not obj.collides:
             geom.contype = 0
             geom.conaffinity = 0
+        if obj.graspable:
+            builder.set_graspable(obj.name)
 
     @staticmethod
     def place(world: World, entity: str, pos: np.ndarray, yaw: float = 0.0) -> None:
@@ -96,6 +126,12 @@ class Task:
             d.qpos[a : a + 3] = pos
             d.qpos[a + 3 : a + 7] = quat
             d.qvel[v : v + 6] = 0.0
+
+    @staticmethod
+    def yaw_of(world: World, entity: str) -> float:
+        """Yaw (radians about z) of entity ``entity``'s first body."""
+        R = Task.pose_of(world, entity)[1]
+        return float(np.arctan2(R[1, 0], R[0, 0]))
 
     @staticmethod
     def pose_of(world: World, entity: str) -> tuple[np.ndarray, np.ndarray]:

@@ -9,6 +9,7 @@ import numpy as np
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import BoxObject, Task
 from hiwe.tasks.colors import rgba
+from hiwe.types import Plan
 
 _DISTRACTOR_COLORS = ("lime", "blue", "yellow", "cyan", "magenta", "orange", "purple", "teal", "azure", "white")
 
@@ -43,7 +44,7 @@ class PickAndLift(Task):
     LIFT = 0.03
 
     def build(self, builder: WorldBuilder) -> None:
-        self.add_box(builder, BoxObject("red block", (self.SIZE,) * 3, rgba("red"), mass=0.125))
+        self.add_box(builder, BoxObject("red block", (self.SIZE,) * 3, rgba("red"), mass=0.125, graspable=True))
         for i in range(2):
             # Colours are set per episode; the entity names are fixed so the model compiles once.
             self.add_box(builder, BoxObject(f"distractor {i}", (self.SIZE,) * 3, rgba("blue"), mass=0.125))
@@ -59,6 +60,19 @@ class PickAndLift(Task):
             self.place(world, name, np.array([p[0], p[1], self.SIZE / 2]), rng.uniform(-np.pi, np.pi))
         self.settle(world)
         self._z0 = float(self.pose_of(world, "red block")[0][2])
+
+    def reference_plan(self, world: World) -> Plan:
+        """PRIVILEGED: top-down grasp of the true red block across its faces, lift to 0.15 m."""
+        p, _ = self.pose_of(world, "red block")
+        yaw = self.top_down_yaw(self.yaw_of(world, "red block"))
+        x, y = p[0], p[1]
+        return self.plan_from_lines([
+            "open",
+            f"move {x:.4f} {y:.4f} 0.1200 approach=down yaw={yaw:.2f}",
+            f"move {x:.4f} {y:.4f} {p[2]:.4f} approach=down yaw={yaw:.2f} linear",
+            "close",
+            f"move {x:.4f} {y:.4f} 0.1500 linear",
+        ])
 
     def evaluate(self, world: World) -> dict:
         z = float(self.pose_of(world, "red block")[0][2])

@@ -10,6 +10,7 @@ from hiwe.geometry.rotations import rot_about
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import BoxObject, Task, footprint_contains
 from hiwe.tasks.colors import rgba
+from hiwe.types import Plan
 
 _INSTRUCTIONS = (
     "slide the block to target",
@@ -47,6 +48,7 @@ class PutBlock(Task):
     relevant_objects: ClassVar[tuple[str, ...]] = ("block", "target")
     BLOCK = 0.0608
     MASS = 0.448
+    GRASPABLE = True
     TARGET = 0.1728
     BLOCK_LOCAL = (0.025, -0.025)
     #: accepted range of the target centre's x (robot base frame, metres): the whole patch in the front view
@@ -54,7 +56,8 @@ class PutBlock(Task):
     TARGET_LOCAL = (0.025, 0.15)
 
     def build(self, builder: WorldBuilder) -> None:
-        self.add_box(builder, BoxObject("block", (self.BLOCK,) * 3, rgba("red"), mass=self.MASS))
+        self.add_box(builder, BoxObject("block", (self.BLOCK,) * 3, rgba("red"), mass=self.MASS,
+                                        graspable=self.GRASPABLE))
         self.add_box(builder, BoxObject("target", (self.TARGET, self.TARGET, 0.001), rgba("green"), free=False,
                                         collides=False))
 
@@ -70,6 +73,25 @@ class PutBlock(Task):
         self.place(world, "block", block, yaw)
         self.place(world, "target", target, yaw)
         self.settle(world)
+
+    def reference_plan(self, world: World) -> Plan:
+        """PRIVILEGED: grasp the true block across its faces, carry it over the target centre, release 1 cm up."""
+        p, _ = self.pose_of(world, "block")
+        t, _ = self.pose_of(world, "target")
+        yaw = self.top_down_yaw(self.yaw_of(world, "block"))
+        grasp_z = p[2]  # block centre
+        release_z = t[2] + 0.0005 + 0.01 + self.BLOCK / 2
+        return self.plan_from_lines([
+            "open",
+            f"move {p[0]:.4f} {p[1]:.4f} 0.1300 approach=down yaw={yaw:.2f}",
+            f"move {p[0]:.4f} {p[1]:.4f} {grasp_z:.4f} approach=down yaw={yaw:.2f} linear",
+            "close",
+            f"move {p[0]:.4f} {p[1]:.4f} 0.1500 linear",
+            f"move {t[0]:.4f} {t[1]:.4f} 0.1500",
+            f"move {t[0]:.4f} {t[1]:.4f} {release_z:.4f} linear",
+            "open",
+            f"move {t[0]:.4f} {t[1]:.4f} {release_z + 0.08:.4f} linear",
+        ])
 
     def _held(self, world: World) -> bool:
         d, m = world.data, world.model
@@ -118,6 +140,7 @@ class PushBlock(PutBlock):
     name: ClassVar[str] = "push_block"
     BLOCK = 0.0563
     MASS = 0.356
+    GRASPABLE = False  # as in RLBench: never welded in attach mode (friction grasps still work)
     TARGET = 0.10
 
     def evaluate(self, world: World) -> dict:
