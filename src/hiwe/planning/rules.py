@@ -33,12 +33,14 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from hiwe.errors import ConfigError, OutOfWorkspaceError, PlanningError
 from hiwe.planning.base import Planner, register_planner
 from hiwe.planning.protocol import MAX_WAYPOINTS, parse_plan
+from hiwe.registry import Registry
 from hiwe.types import Plan, SceneDescription, SceneObject
 
 #: Colour words (RLBench's 20 colours and a few common ones).
@@ -228,6 +230,25 @@ def _move(
     return f"{line}   # {note}" if note else line
 
 
+class RuleSkill(Protocol):
+    """A scripted skill of the ``rules`` planner (reads the scene description only, writes protocol lines).
+
+    Register an instance under a name: ``RULE_SKILLS.add("open_box", "hiwe.planning.skills.boxes:OPEN_BOX")``.
+    """
+
+    def matches(self, instruction: str, scene: SceneDescription) -> bool:
+        """True when this skill handles ``instruction`` in ``scene``."""
+        ...
+
+    def lines(self, planner: RulesPlanner, scene: SceneDescription) -> list[str]:
+        """Plan lines in the text protocol (``move ...``, ``open``, ``close``); raise PlanningError if impossible."""
+        ...
+
+
+#: Extra skills of the rules planner (lazy "module:attribute" entries, the project's one registry mechanism).
+RULE_SKILLS = Registry("rules skill")
+
+
 @register_planner("rules")
 class RulesPlanner(Planner):
     """Scripted, non-LLM baseline planner (see the module docstring for its skills and geometry).
@@ -302,7 +323,16 @@ class RulesPlanner(Planner):
         )
 
     def plan_text(self, scene: SceneDescription) -> str:
-        """The plan in the text protocol, before parsing (what an LLM would answer)."""
+        """The plan in the text protocol, before parsing (what an LLM would answer).
+
+        Skills registered in :data:`RULE_SKILLS` are asked first, in name order (the first whose ``matches``
+        accepts the instruction writes the plan); then the built-in pick-and-lift / put skills.
+        """
+        for name in RULE_SKILLS.names():
+            skill = RULE_SKILLS.get(name)
+            if skill.matches(scene.instruction, scene):
+                lines = skill.lines(self, scene)
+                return "\n".join([f"# rules planner: skill {name}"] + lines) + "\n"
         intent = parse_instruction(scene.instruction)
         obj = resolve_object(intent.obj, scene)
         self._check_inside(obj, scene)
