@@ -265,6 +265,9 @@ class World:
         self.id_to_name = {v: k for k, v in self.entity_ids.items()}
         self.robot_geoms = np.flatnonzero(self.geom_entity == 1)
         self.graspable = list(graspable or [])
+        #: callables ``hook(world)`` run after every physics step (task mechanisms: a cap that frees after
+        #: turning 150 degrees, a lamp that lights). Tasks add them in ``initialize_episode``.
+        self.step_hooks: list = []
         self.attached: str | None = None
         self._attach_eq = {e: model.equality(f"attach/{e}").id for e in self.graspable} if config.grasp_mode == \
             "attach" else {}
@@ -284,6 +287,7 @@ class World:
         self.data.ctrl[self.arm_act] = q
         self.data.eq_active[:] = 0
         self.attached = None
+        self.step_hooks = []
         self.set_gripper(True)
         mujoco.mj_forward(self.model, self.data)
 
@@ -345,8 +349,14 @@ class World:
         self.data.ctrl[self.arm_act] = q
 
     def step(self, n: int = 1) -> None:
-        """Advance physics by ``n`` steps."""
-        mujoco.mj_step(self.model, self.data, nstep=n)
+        """Advance physics by ``n`` steps, calling the step hooks after each (when there are any)."""
+        if not self.step_hooks:
+            mujoco.mj_step(self.model, self.data, nstep=n)
+            return
+        for _ in range(n):
+            mujoco.mj_step(self.model, self.data)
+            for hook in self.step_hooks:
+                hook(self)
 
     def body_pos(self, name: str) -> np.ndarray:
         """(3,) world position of body ``name`` (a copy)."""
