@@ -21,6 +21,7 @@ import numpy as np
 from hiwe.errors import ObservationError
 from hiwe.geometry.rotations import mat_to_quat
 from hiwe.sim.assets import panda_gripper_xml, panda_robot_xml
+from hiwe.sim.robot import PANDA, RobotSpec
 from hiwe.types import CameraFrame, Observation
 
 #: Task root in the world (robot base) frame, metres: RLBench's task origin, 0.27 m in front of the base.
@@ -29,9 +30,9 @@ TASK_ROOT = np.array([0.27, 0.0, 0.0])
 _RLBENCH_BASE = np.array([-0.02, 0.0, 0.752])
 #: RLBench's start configuration of the Panda, radians.
 HOME_Q = np.array([0.0, 0.1745, 0.0, -0.8727, 0.0, 1.2217, 0.7854])
-ARM_JOINTS = tuple(f"panda/joint{i}" for i in range(1, 8))
-FINGER_JOINTS = ("panda/gripper/finger_joint1", "panda/gripper/finger_joint2")
-TCP_SITE = "panda/gripper/tcp"
+ARM_JOINTS = PANDA.arm_joints
+FINGER_JOINTS = PANDA.finger_joints
+TCP_SITE = PANDA.tcp_site
 #: Finger joint travel, metres per finger.
 FINGER_OPEN = 0.04
 
@@ -67,7 +68,7 @@ def _close_live_worlds() -> None:
 GRASP_MODES = ("friction", "attach")
 #: RLBench's attach box between the fingers, half sizes in the TCP frame (closing axis, width, approach), m.
 ATTACH_HALF = (0.05, 0.01, 0.0225)
-_HAND_BODY = "panda/gripper/right_gripper"
+_HAND_BODY = PANDA.hand_body
 
 CAMERA_NAMES = ("front", "left_shoulder", "right_shoulder", "wrist")
 _NEAR, _FAR = 0.01, 4.5
@@ -227,6 +228,7 @@ class World:
 
     Attributes:
         model, data: MuJoCo model and state.
+        robot: the robot's names (:data:`hiwe.sim.robot.PANDA`), read by the motion stack.
         arm_qpos: (7,) qpos addresses of the arm joints; ``arm_dof`` their dof addresses.
         entity_ids: entity name -> instance id used in segmentation images (``table`` = 0, ``robot`` = 1).
     """
@@ -236,6 +238,7 @@ class World:
         self.model = model
         self.data = mujoco.MjData(model)
         self.config = config
+        self.robot: RobotSpec = PANDA
         m = model
         self.arm_qpos = np.array([m.joint(j).qposadr[0] for j in ARM_JOINTS])
         self.arm_dof = np.array([m.joint(j).dofadr[0] for j in ARM_JOINTS])
