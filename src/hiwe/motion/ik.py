@@ -1,9 +1,11 @@
 """Inverse and forward kinematics of the Panda's tool centre point (TCP).
 
-The TCP is the site :data:`hiwe.sim.world.TCP_SITE`, midway between the fingertip pads; its frame has x = the
-finger-closing axis and z = the approach axis (see :mod:`hiwe.types`). All poses are (4, 4) homogeneous
-transforms in the world (= robot base) frame, metres; joint vectors are the 7 arm joints, radians, in the order
-of :data:`hiwe.sim.world.ARM_JOINTS`.
+The robot is found in the model through a :class:`hiwe.sim.robot.RobotSpec` (default :data:`hiwe.sim.robot.PANDA`,
+HiWE's own world). The TCP is its ``tcp_site`` moved ``tcp_offset`` along the site's z axis, midway between the
+fingertip pads; its frame has x = the finger-closing axis and z = the approach axis (see :mod:`hiwe.types`). All
+poses are (4, 4) homogeneous transforms in the world (= robot base) frame, metres, which lies at the spec's
+``origin`` in the model's frame; joint vectors are the 7 arm joints, radians, in the order of the spec's
+``arm_joints``.
 
 :func:`solve_ik` is damped least squares with Levenberg-Marquardt-style adaptive damping on ``mj_jacSite``,
 clamping to the joint limits after every step and pulling, in the Jacobian's null space, towards the initial
@@ -20,7 +22,7 @@ import mujoco
 import numpy as np
 
 from hiwe.errors import IKError
-from hiwe.sim.world import ARM_JOINTS, TCP_SITE
+from hiwe.sim.robot import PANDA, RobotSpec
 
 #: Rotation by pi about the TCP's approach (z) axis: a parallel gripper turned this way makes the same grasp.
 FLIP_Z = np.diag([-1.0, -1.0, 1.0])
@@ -33,17 +35,24 @@ class _ArmIndex:
     lo: np.ndarray  # (7,) lower joint limits, rad
     hi: np.ndarray  # (7,) upper joint limits, rad
     site: int  # TCP site id
+    body: int  # the site's body
+    offset: float  # TCP = site origin + offset * site z, metres
+    origin: np.ndarray  # (3,) world frame origin in the model frame, metres
 
 
-def _arm_index(model: mujoco.MjModel) -> _ArmIndex:
-    joints = [model.joint(j) for j in ARM_JOINTS]
+def _arm_index(model: mujoco.MjModel, robot: RobotSpec = PANDA) -> _ArmIndex:
+    joints = [model.joint(j) for j in robot.arm_joints]
+    site = model.site(robot.tcp_site).id
     rng = np.array([model.jnt_range[j.id] for j in joints], dtype=float)
     return _ArmIndex(
         qpos=np.array([j.qposadr[0] for j in joints]),
         dof=np.array([j.dofadr[0] for j in joints]),
         lo=rng[:, 0].copy(),
         hi=rng[:, 1].copy(),
-        site=model.site(TCP_SITE).id,
+        site=site,
+        body=int(model.site_bodyid[site]),
+        offset=float(robot.tcp_offset),
+        origin=robot.origin_array,
     )
 
 
@@ -85,30 +94,41 @@ def pose_error(T: np.ndarray, target: np.ndarray) -> tuple[float, float]:
     return dp, float(np.rad2deg(dr))
 
 
-def _tcp(data: mujoco.MjData, site: int) -> np.ndarray:
+def _tcp_model(data: mujoco.MjData, idx: _ArmIndex) -> tuple[np.ndarray, np.ndarray]:
+    """(TCP position in the model frame (3,), TCP rotation (3, 3)) from the kinematics in ``data``."""
+    R = data.site_xmat[idx.site].reshape(3, 3)
+    p = data.site_xpos[idx.site]
+    return (p + idx.offset * R[:, 2] if idx.offset else p.copy()), R
+
+
+def _tcp(data: mujoco.MjData, idx: _ArmIndex) -> np.ndarray:
+    p, R = _tcp_model(data, idx)
     T = np.eye(4)
-    T[:3, :3] = data.site_xmat[site].reshape(3, 3)
-    T[:3, 3] = data.site_xpos[site]
+    T[:3, :3] = R
+    T[:3, 3] = p - idx.origin
     return T
 
 
-def fk(model: mujoco.MjModel, q: np.ndarray, *, data: mujoco.MjData | None = None) -> np.ndarray:
+def fk(
+    model: mujoco.MjModel, q: np.ndarray, *, data: mujoco.MjData | None = None, robot: RobotSpec = PANDA
+) -> np.ndarray:
     """TCP pose for the arm configuration ``q``.
 
     Args:
-        model: the world's model (must contain the Panda of :mod:`hiwe.sim.world`).
+        model: the world's model (must contain the robot ``robot`` describes).
         q: (7,) arm joint angles, radians.
         data: optional scratch :class:`mujoco.MjData` for ``model`` (its arm qpos is overwritten); by default a
             fresh one. Never pass the live simulation's data.
+        robot: the robot's names and placement (default: HiWE's own world's Panda).
 
     Returns:
         (4, 4) TCP pose in the world frame, metres.
     """
-    idx = _arm_index(model)
+    idx = _arm_index(model, robot)
     d = mujoco.MjData(model) if data is None else data
     d.qpos[idx.qpos] = np.asarray(q, dtype=float)
     mujoco.mj_kinematics(model, d)
-    return _tcp(d, idx.site)
+    return _tcp(d, idx)
 
 
 def _solve_local(
@@ -125,7 +145,7 @@ def _solve_local(
     """One damped-least-squares descent from ``q0``. Returns (q, position error m, rotation error rad)."""
     jacp = np.zeros((3, model.nv))
     jacr = np.zeros((3, model.nv))
-    p_t, R_t = target[:3, 3], target[:3, :3]
+    p_t, R_t = target[:3, 3] + idx.origin, target[:3, :3]  # solved in the model frame
     q = np.clip(q0, idx.lo, idx.hi)
     lam = 1e-2
     rot_w = 0.5  # metres per radian: weight of rotation errors against position errors
@@ -138,8 +158,7 @@ def _solve_local(
         d.qpos[idx.qpos] = q
         mujoco.mj_kinematics(model, d)
         mujoco.mj_comPos(model, d)
-        p = d.site_xpos[idx.site]
-        R = d.site_xmat[idx.site].reshape(3, 3)
+        p, R = _tcp_model(d, idx)
         e[:3] = p_t - p
         e[3:] = R @ so3_log(R.T @ R_t)  # world-frame rotation vector
         ep, er = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
@@ -149,7 +168,7 @@ def _solve_local(
         # Levenberg-Marquardt: shrink the damping after progress, grow it after a stall.
         lam = max(lam * 0.5, 1e-5) if cur < err_norm else min(lam * 4.0, 1.0)
         err_norm = min(err_norm, cur)
-        mujoco.mj_jacSite(model, d, jacp, jacr, idx.site)
+        mujoco.mj_jac(model, d, jacp, jacr, p, idx.body)  # at the TCP (mj_jacSite when the offset is 0)
         Jw = np.vstack([jacp[:, idx.dof], rot_w * jacr[:, idx.dof]])
         ew = np.concatenate([e[:3], rot_w * e[3:]])
         pull = null_gain * (q_ref - q)
@@ -170,7 +189,7 @@ def _solve_local(
         q = np.clip(q + dq, idx.lo, idx.hi)
     d.qpos[idx.qpos] = q
     mujoco.mj_kinematics(model, d)
-    ep, er_deg = pose_error(_tcp(d, idx.site), target)
+    ep, er_deg = pose_error(_tcp(d, idx), target)
     return q, ep, np.deg2rad(er_deg)
 
 
@@ -187,6 +206,7 @@ def solve_ik(
     allow_flip: bool = False,
     max_iters: int = 150,
     is_valid: Callable[[np.ndarray], bool] | None = None,
+    robot: RobotSpec = PANDA,
 ) -> np.ndarray:
     """Arm joint angles that put the TCP at ``target``.
 
@@ -208,6 +228,7 @@ def solve_ik(
         max_iters: iterations per attempt.
         is_valid: optional predicate on (7,) configurations (e.g. ``CollisionChecker.is_valid``); solutions it
             rejects count as failures and the search goes on.
+        robot: the robot's names and placement (default: HiWE's own world's Panda).
 
     Returns:
         (7,) joint angles, radians, within the joint limits.
@@ -221,7 +242,7 @@ def solve_ik(
     q_init = np.asarray(q_init, dtype=float)
     if q_init.shape != (7,):
         raise IKError(f"q_init must have shape (7,), got {q_init.shape}")
-    idx = _arm_index(model)
+    idx = _arm_index(model, robot)
     d = mujoco.MjData(model) if data is None else data
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(0 if rng is None else rng)
     rot_tol = np.deg2rad(rot_tol_deg)

@@ -80,11 +80,12 @@ def execute_plan(
             traj = None
             if step.linear:
                 try:
-                    traj = plan_linear_path(world.model, checker, world.q, target)
+                    traj = plan_linear_path(world.model, checker, world.q, target, robot=world.robot)
                 except MotionError as e:
                     fallback = f"linear move not followable ({e}); joint-space path used"
             if traj is None:
-                q_goal = solve_ik(world.model, target, world.q, rng=rng, allow_flip=True, is_valid=checker.is_valid)
+                q_goal = solve_ik(world.model, target, world.q, rng=rng, allow_flip=True, is_valid=checker.is_valid,
+                                  robot=world.robot)
                 traj = plan_joint_path(checker, world.q, q_goal, timeout_s=cfg.rrt_timeout_s,
                                        seed=int(rng.integers(2**31)))
         t_plan = time.perf_counter() - t_plan

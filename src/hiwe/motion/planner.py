@@ -16,6 +16,7 @@ import numpy as np
 from hiwe.errors import IKError, MotionPlanningError
 from hiwe.motion.collision import CollisionChecker
 from hiwe.motion.ik import FLIP_Z, fk, so3_exp, so3_log, solve_ik
+from hiwe.sim.robot import PANDA, RobotSpec
 from hiwe.types import Trajectory
 
 
@@ -218,6 +219,7 @@ def plan_linear_path(
     allow_flip: bool = True,
     pos_tol: float = 2e-4,
     rot_tol_deg: float = 0.2,
+    robot: RobotSpec = PANDA,
 ) -> Trajectory:
     """A straight-line TCP motion from the pose at ``q_start`` to ``target_pose``.
 
@@ -241,6 +243,7 @@ def plan_linear_path(
             segment before a linear move usually came from ``solve_ik(..., allow_flip=True)``, and without the
             flip a descent onto the unflipped grasp would turn the wrist by ~180 degrees on the way down.
         pos_tol, rot_tol_deg: IK tolerance per step (metres, degrees).
+        robot: the robot's names and placement (default: HiWE's own world's Panda).
 
     Returns:
         :class:`~hiwe.types.Trajectory` with ``q`` (T, 7) radians, ``planner="linear-cartesian"``.
@@ -255,7 +258,7 @@ def plan_linear_path(
     if not checker.is_valid(q_start):
         raise MotionPlanningError(f"start configuration is invalid: {_describe(checker, q_start)}")
     d = mujoco.MjData(model)
-    T0 = fk(model, q_start, data=d)
+    T0 = fk(model, q_start, data=d, robot=robot)
     T1 = target_pose.copy()
     if allow_flip:
         flipped = T1.copy()
@@ -271,7 +274,8 @@ def plan_linear_path(
     for k in range(1, n + 1):
         Tk = _interp_pose(T0, T1, k / n)
         try:
-            q_next = solve_ik(model, Tk, q, max_restarts=0, data=d, pos_tol=pos_tol, rot_tol_deg=rot_tol_deg)
+            q_next = solve_ik(model, Tk, q, max_restarts=0, data=d, pos_tol=pos_tol, rot_tol_deg=rot_tol_deg,
+                              robot=robot)
         except IKError as e:
             raise IKError(f"linear move: step {k}/{n} at {np.round(Tk[:3, 3], 4).tolist()} m unreachable: {e}") from e
         jump = float(np.max(np.abs(q_next - q)))
