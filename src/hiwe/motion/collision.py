@@ -24,9 +24,6 @@ import numpy as np
 
 from hiwe.sim.world import World
 
-#: Bodies on each side of the gripper (robosuite names under the world's ``panda/gripper/`` prefix).
-_LEFT_FINGER = ("panda/gripper/leftfinger", "panda/gripper/finger_joint1_tip")
-_RIGHT_FINGER = ("panda/gripper/rightfinger", "panda/gripper/finger_joint2_tip")
 #: contype / conaffinity bits of the private model: robot-like geoms collide with each other through the model's
 #: own bit 0, environment geoms only with robot-like ones through bit 1.
 _ENV_BIT = 2
@@ -49,6 +46,7 @@ class CollisionChecker:
 
     Args:
         world: the world; its model is copied and its current qpos snapshotted (fingers and objects stay there).
+            Its ``robot`` (:class:`hiwe.sim.robot.RobotSpec`) names the finger and hand bodies.
         ignore_entities: entity names (``"red block"``) or ids whose geoms are ignored entirely (e.g. the object
             about to be grasped, for the last centimetres of an approach). The robot (1) cannot be ignored.
         allow_initial_contacts: contacts of robot (or held-object) geoms that exist in the snapshot are allowed
@@ -113,7 +111,7 @@ class CollisionChecker:
             attached = _entity_ids(world, attach)
         attached -= {0, 1}
         self.attached_entities = frozenset(attached)
-        self._hand_body = int(m.site_bodyid[world.tcp_site])
+        self._hand_body = m.body(world.robot.hand_body).id
         self._attached: list[tuple[int, np.ndarray, np.ndarray]] = []  # (qpos address, T_hand_obj, quat buffer)
         roots = {self._root_of(m, b) for e in attached for b in world.entity_bodies(world.id_to_name[e])}
         for root in sorted(roots):
@@ -193,8 +191,8 @@ class CollisionChecker:
     def _detect_held(self, world: World, geom_entity: np.ndarray, movable_body: np.ndarray) -> set[int]:
         m, d = self.model, self.data
         mujoco.mj_collision(m, d)
-        left = {m.body(n).id for n in _LEFT_FINGER}
-        right = {m.body(n).id for n in _RIGHT_FINGER}
+        left = {m.body(n).id for n in world.robot.left_finger}
+        right = {m.body(n).id for n in world.robot.right_finger}
         touch: dict[int, set[str]] = {}
         for i in range(d.ncon):
             g1, g2 = int(d.contact.geom1[i]), int(d.contact.geom2[i])
