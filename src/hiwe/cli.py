@@ -141,6 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
     tasks.add_argument("--render", metavar="DIR", help="also write a front-camera picture of each task to DIR")
     tasks.add_argument("--seed", type=int, default=0, help="episode seed of the rendered scenes")
     tasks.set_defaults(func=cmd_tasks)
+    from hiwe.eval.cli import add_parsers as add_eval_parsers
+
+    add_eval_parsers(sub)  # hiwe eval, hiwe report
     return p
 
 

@@ -89,6 +89,9 @@ class CollisionChecker:
         self.model = m
         self.data = mujoco.MjData(m)
         self.data.qpos[:] = world.data.qpos
+        # Static task objects are mocap bodies placed per episode: their poses live in data, not in qpos.
+        self.data.mocap_pos[:] = world.data.mocap_pos
+        self.data.mocap_quat[:] = world.data.mocap_quat
         self.data.qvel[:] = 0.0
         self._arm = np.asarray(world.arm_qpos)
         self._lo = world.joint_limits[:, 0] - limit_tol

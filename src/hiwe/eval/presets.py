@@ -1,0 +1,223 @@
+"""Named presets for the paper's tables: each one a set of *variants* (table rows) and the paper's tasks.
+
+A variant is a label and dotted overrides of the agent configuration (``{"hgm.use_rgb": False}``), applied on top
+of the run's own agent options (so ``--preset hgm-ablation --pointer.backend X`` runs every row with pointer X; a
+variant's own overrides win). An override naming an option this installation does not have, or a backend that is
+not registered, is a :class:`~hiwe.errors.ConfigError` before anything runs: a preset never silently runs the
+default in place of the ablation it names.
+
+=====================  ==========================================  ==========================================
+preset                 rows                                        tasks (the paper's)
+=====================  ==========================================  ==========================================
+``main``               HiWE (the run's own options)                all registered tasks (Table 1)
+``planner-ablation``   3DLLM-2D, 3DLLM-1point, 3DLLM w/o obstacle,  take_umbrella, put_block (Table 3DLLM)
+                       3DLLM
+``hgm-ablation``       HGM w/o rgb, w/o 3D point, w/o filter-C,     play_jenga, take_umbrella (Table HGM)
+                       w/o filter-N, HGM
+``pointer-ablation``   one row per registered pointer backend      all registered tasks
+=====================  ==========================================  ==========================================
+
+Presets register in :data:`PRESETS` (the project's one registry mechanism); a third party adds its own with
+``PRESETS.add("mine", Preset(...))``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from hiwe.config import from_dict, to_dict
+from hiwe.errors import ConfigError
+from hiwe.eval.config import EvalConfig, config_hash
+from hiwe.pipeline import AgentConfig
+from hiwe.registry import Registry
+
+VariantSpec = tuple[str, dict]
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One row of a table: a label and the full agent configuration.
+
+    Attributes:
+        name: the row label ("HGM w/o rgb").
+        agent: the agent configuration.
+        overrides: the dotted overrides that made it from the run's base configuration.
+        grasp_mode: the world's grasp mode (``friction`` or ``attach``).
+    """
+
+    name: str
+    agent: AgentConfig
+    overrides: dict
+    grasp_mode: str = "friction"
+
+    @property
+    def config_hash(self) -> str:
+        """The hash under which this variant's episodes are stored."""
+        return config_hash(self.agent, self.grasp_mode)
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A paper table.
+
+    Attributes:
+        name: registry name.
+        description: which table, in a line.
+        tasks: the paper's tasks for it (empty = every registered task).
+        variants: (label, dotted overrides) rows, or a function returning them (rows derived from a registry).
+    """
+
+    name: str
+    description: str
+    tasks: tuple[str, ...]
+    variants: tuple[VariantSpec, ...] | Callable[[], tuple[VariantSpec, ...]]
+
+    def rows(self) -> tuple[VariantSpec, ...]:
+        """The (label, overrides) rows."""
+        return tuple(self.variants() if callable(self.variants) else self.variants)
+
+
+# The planner options of the 3DLLM ablations: ``PlannerConfig.ablation`` (none | 2d | one_point | no_obstacles).
+# Until PlannerConfig has that field, these variants fail with a ConfigError naming it (rather than running the
+# full planner under an ablation's name); if the option is renamed, change it here only.
+PLANNER_2D = {"planner.ablation": "2d"}
+PLANNER_ONE_POINT = {"planner.ablation": "one_point"}
+PLANNER_NO_OBSTACLES = {"planner.ablation": "no_obstacles"}
+
+
+def _pointer_rows() -> tuple[VariantSpec, ...]:
+    from hiwe.perception import POINTERS
+
+    return tuple((f"pointer {name}", {"pointer.backend": name}) for name in POINTERS.names())
+
+
+PRESETS = Registry("preset")
+PRESETS.add("main", Preset("main", "Table 1: zero-shot success on every task", (), (("HiWE", {}),)))
+PRESETS.add("planner-ablation", Preset(
+    "planner-ablation", "Table 3DLLM: what the planner needs (2D, one point, no obstacles)",
+    ("take_umbrella", "put_block"),
+    (("3DLLM-2D", PLANNER_2D), ("3DLLM-1point", PLANNER_ONE_POINT), ("3DLLM w/o obstacle", PLANNER_NO_OBSTACLES),
+     ("3DLLM", {})),
+))
+PRESETS.add("hgm-ablation", Preset(
+    "hgm-ablation", "Table HGM: RGB, 3D points, collision filter, nearest-centre rule",
+    ("play_jenga", "take_umbrella"),
+    (("HGM w/o rgb", {"hgm.use_rgb": False}), ("HGM w/o 3D point", {"hgm.use_points": False}),
+     ("HGM w/o filter-C", {"hgm.collision_filter": False}), ("HGM w/o filter-N", {"hgm.selection": "random"}),
+     ("HGM", {})),
+))
+PRESETS.add("pointer-ablation", Preset(
+    "pointer-ablation", "pointers: one row per registered pointer backend (oracle = PRIVILEGED upper bound)",
+    (), _pointer_rows,
+))
+
+
+def apply_overrides(base: AgentConfig, overrides: dict, *, what: str = "override") -> AgentConfig:
+    """``base`` with dotted ``overrides`` set; an option that does not exist is a ConfigError naming it."""
+    tree = to_dict(base)
+    for dotted, value in overrides.items():
+        keys = dotted.split(".")
+        cls: type = AgentConfig
+        node = tree
+        for i, k in enumerate(keys):
+            names = [f.name for f in dataclasses.fields(cls)]
+            if k not in names:
+                where = ".".join(keys[:i]) or "the agent"
+                raise ConfigError(f"{what} sets {dotted!r}, but {where} has no option {k!r} in this installation "
+                                  f"(its options: {', '.join(names)}); this variant needs a feature that is not "
+                                  "available yet")
+            if i == len(keys) - 1:
+                node[k] = list(value) if isinstance(value, tuple) else value
+            else:
+                cls = typing.get_type_hints(cls)[k]
+                if not dataclasses.is_dataclass(cls):
+                    raise ConfigError(f"{what} sets {dotted!r}, but {'.'.join(keys[:i + 1])} is not a section")
+                node = node[k]
+    try:
+        return from_dict(AgentConfig, tree)
+    except ConfigError as e:
+        raise ConfigError(f"{what}: {e}") from None
+
+
+def _diff_label(agent: AgentConfig) -> str:
+    """``HiWE`` plus the options that differ from the defaults (``HiWE [hgm.use_rgb=False]``)."""
+
+    def flat(d: dict, prefix: str = "") -> dict:
+        out = {}
+        for k, v in d.items():
+            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+        return out
+
+    now, default = flat(to_dict(agent)), flat(to_dict(AgentConfig()))
+    diffs = [f"{k}={v}" for k, v in now.items() if default.get(k) != v]
+    return "HiWE" + (f" [{', '.join(diffs)}]" if diffs else "")
+
+
+def resolve_variants(cfg: EvalConfig) -> list[Variant]:
+    """The run's variants: the preset's rows over the run's agent options, or the run's options alone.
+
+    Raises:
+        ConfigError: unknown preset, a variant filter naming no row, an override this installation cannot honour,
+            or an unregistered pointer / planner backend.
+    """
+    base = cfg.agent()
+    if cfg.preset is None:
+        if cfg.variants:
+            raise ConfigError("--variants selects rows of a preset; give --preset too")
+        variants = [Variant(cfg.name or _diff_label(base), base, {}, cfg.grasp_mode)]
+    else:
+        preset: Preset = PRESETS.get(cfg.preset)
+        rows = preset.rows()
+        if cfg.variants:
+            known = [n for n, _ in rows]
+            missing = [v for v in cfg.variants if v not in known]
+            if missing:
+                raise ConfigError(f"preset {preset.name!r} has no variant(s) {missing}; its variants: {known}")
+            rows = tuple(r for r in rows if r[0] in cfg.variants)
+        variants = [Variant(name, apply_overrides(base, ov, what=f"preset {preset.name!r} variant {name!r}"), ov,
+                            cfg.grasp_mode) for name, ov in rows]
+    for v in variants:
+        _check_backends(v)
+    return variants
+
+
+def _check_backends(v: Variant) -> None:
+    from hiwe.perception import POINTERS
+    from hiwe.planning.base import planner_class
+
+    try:
+        POINTERS.get(v.agent.pointer.backend)
+        planner_class(v.agent.planner.backend)
+    except ConfigError as e:
+        raise ConfigError(f"variant {v.name!r}: {e}") from None
+
+
+def resolve_tasks(cfg: EvalConfig) -> list[str]:
+    """The run's tasks: ``--tasks`` (``all`` = every registered task), else the preset's, else all.
+
+    Raises:
+        UnknownNameError: a task that is not registered (the message lists the registered ones).
+    """
+    from hiwe.tasks import TASKS
+
+    names: tuple[str, ...] = cfg.tasks or ()
+    from_preset = not names and cfg.preset is not None
+    if from_preset:
+        names = PRESETS.get(cfg.preset).tasks
+    if not names or list(names) == ["all"]:
+        return TASKS.names()
+    out: list[str] = []
+    for n in names:
+        if n == "all":
+            raise ConfigError("'all' cannot be combined with task names")
+        if n not in TASKS:
+            if from_preset:
+                raise ConfigError(f"preset {cfg.preset!r} runs the paper's task {n!r}, which is not registered here "
+                                  f"(registered: {', '.join(TASKS.names())}); choose tasks with --tasks")
+            TASKS.get(n)  # UnknownNameError lists the registered tasks
+        if n not in out:
+            out.append(n)
+    return out
