@@ -6,5 +6,7 @@ TASKS = Registry("task")
 TASKS.add("pick_and_lift", "hiwe.tasks.pick_and_lift:PickAndLift")
 TASKS.add("put_block", "hiwe.tasks.put_block:PutBlock")
 TASKS.add("push_block", "hiwe.tasks.put_block:PushBlock")
+TASKS.add("play_jenga", "hiwe.tasks.jenga:PlayJenga")
+TASKS.add("insert_block", "hiwe.tasks.jenga:InsertBlock")
 
 __all__ = ["TASKS"]
