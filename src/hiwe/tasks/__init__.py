@@ -8,5 +8,6 @@ TASKS.add("put_block", "hiwe.tasks.put_block:PutBlock")
 TASKS.add("push_block", "hiwe.tasks.put_block:PushBlock")
 TASKS.add("play_jenga", "hiwe.tasks.jenga:PlayJenga")
 TASKS.add("insert_block", "hiwe.tasks.jenga:InsertBlock")
+TASKS.add("take_umbrella", "hiwe.tasks.umbrella:TakeUmbrella")
 
 __all__ = ["TASKS"]
