@@ -50,6 +50,20 @@ def test_reference_run_is_sane(reference):
     assert seeds == [0, 1, 10_000, 10_001]
 
 
+def test_an_episode_replays_from_its_seed_alone(reference):
+    from hiwe.env import TaskEnv
+    from hiwe.pipeline import HiWEAgent
+
+    key = next(k for k in reference if k.endswith("/1/1"))  # seed group 1, episode 1 -> seed 10001
+    env = TaskEnv(TASK)
+    try:
+        res, _ = HiWEAgent().run_episode(env, 10_001)  # a fresh environment, as `hiwe run --seed 10001` makes
+    finally:
+        env.close()
+    outcome = "success" if res.success else "failure"
+    assert (outcome, res.failed_stage, res.instruction, round(res.sim_time_s, 4)) == reference[key]
+
+
 def test_two_workers_give_the_same_results_as_one(reference, tmp_path):
     run = run_eval(_cfg(tmp_path, workers=2), progress=False)
     assert run.workers == 2

@@ -20,11 +20,10 @@ def add_eval_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval", help="evaluate over tasks x seed groups x episodes (resumable, parallel)",
         description="Run the evaluation matrix, store every episode in OUTPUT/results.jsonl (the same command "
-                    "resumes a killed run), print the paper's tables and write OUTPUT/report.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                    "resumes a killed run), print the paper's tables and write OUTPUT/report.")
     p.add_argument("--config", help="YAML file with the same options (flags override it)")
     p.add_argument("--list-presets", action="store_true", help="list the presets and their variants, then exit")
-    add_arguments(p, EvalConfig)
+    add_arguments(p, EvalConfig)  # each flag's help states its default
     p.set_defaults(func=cmd_eval)
 
 

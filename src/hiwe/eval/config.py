@@ -61,7 +61,7 @@ class EvalConfig:
     """An evaluation run: which tasks, how many seed groups and episodes, the agent, where and how to run."""
 
     tasks: tuple[str, ...] | None = field(default=None, metadata={
-        "help": "comma-separated task names or 'all' (default: the preset's tasks, else all)"})
+        "help": "comma-separated task names or 'all'; unset: the preset's tasks, else all"})
     seeds: int = field(default=3, metadata={"help": "seed groups (the paper's '3 seeds')"})
     episodes: int = field(default=25, metadata={"help": "episodes per task and seed group"})
     seed_start: int = field(default=0, metadata={"help": "first seed group"})
@@ -71,11 +71,11 @@ class EvalConfig:
         "help": "run only these variants of the preset (comma-separated names)"})
     name: str | None = field(default=None, metadata={"help": "row label of this configuration (no preset)"})
     workers: int | None = field(default=None, metadata={
-        "help": "parallel workers (default: CPU cores here, or the Ray cluster's CPUs)"})
+        "help": "parallel workers; unset: the CPU cores here, or the Ray cluster's CPUs"})
     backend: str = field(default="local", metadata={
         "help": "local (worker processes), ray (a Ray cluster), inline (this process, for debugging)"})
     address: str | None = field(default=None, metadata={
-        "help": "Ray address, as ray.init takes it (default: start a local Ray instance)"})
+        "help": "Ray address as ray.init takes it (auto, host:port, ray://...); unset: start a local Ray"})
     output: str = field(default="outputs/eval", metadata={"help": "run directory (results.jsonl, artefacts, report)"})
     timeout_s: float = field(default=900.0, metadata={
         "help": "an episode running longer is killed and recorded as a timeout (0 = never)"})
