@@ -7,6 +7,7 @@ raised by a stage ends the episode with that stage and its message recorded; not
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -15,7 +16,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from hiwe.env import TaskEnv
-from hiwe.errors import HiWEError, PlanValidationError
+from hiwe.errors import HiWEError, ObservationError, PlanValidationError, PointingError
 from hiwe.geometry.lifting import lift_scene
 from hiwe.geometry.rotations import yaw_of
 from hiwe.grasping.hgm import HGM, HGMConfig
@@ -35,11 +36,38 @@ from hiwe.types import (
 
 @dataclass
 class PointerConfig:
-    """Which pointer, on which camera."""
+    """Which pointer, on which camera(s), with which model.
 
-    backend: str = field(default="oracle", metadata={"help": "pointer backend (oracle = PRIVILEGED ground truth)"})
+    ``model``, ``base_url``, ``coords`` and ``device`` go to the backend's constructor only when set, so a
+    backend that does not take one says so (ConfigError listing its options).
+    """
+
+    backend: str = field(default="oracle", metadata={"help": "pointer backend: oracle (PRIVILEGED ground "
+                                                             "truth), qwen (local Qwen-VL), openai (endpoint)"})
     camera: str = field(default="front", metadata={"help": "camera to point on"})
-    n_points: int = field(default=5, metadata={"help": "points per object (oracle)"})
+    cameras: tuple[str, ...] = field(default=(), metadata={
+        "help": "point on each of these cameras and merge the lifted points by object name (comma list; "
+                "empty = camera only)"})
+    n_points: int = field(default=5, metadata={"help": "points per object"})
+    model: str | None = field(default=None, metadata={
+        "help": "qwen: local checkpoint directory; openai: the served model's name"})
+    base_url: str | None = field(default=None, metadata={
+        "help": "openai: endpoint, e.g. http://localhost:8000/v1 (key from OPENAI_API_KEY)"})
+    coords: str | None = field(default=None, metadata={
+        "help": "openai: coordinates asked for (norm1000, qwen2.5, pixel, norm1, percent)"})
+    device: str | None = field(default=None, metadata={"help": "qwen: auto, cpu, cuda"})
+
+    def views(self) -> tuple[str, ...]:
+        """The cameras pointed on, in order."""
+        return tuple(self.cameras) or (self.camera,)
+
+    def backend_options(self) -> dict:
+        """Constructor options for the backend (``n_points`` and whichever of the model options are set)."""
+        opts = {"n_points": self.n_points}
+        for key in ("model", "base_url", "coords", "device"):
+            if getattr(self, key) is not None:
+                opts[key] = getattr(self, key)
+        return opts
 
 
 @dataclass
@@ -95,13 +123,41 @@ class HiWEAgent:
         self.planner = make_planner(self.config.planner.backend)
         self.hgm = HGM(self.config.hgm)
         self._pointer_cls = POINTERS.get(self.config.pointer.backend)
+        self._pointer = None
 
     def _make_pointer(self, env: TaskEnv):
         cfg = self.config.pointer
         if getattr(self._pointer_cls, "name", "") == "oracle":
             # PRIVILEGED: the oracle is told which entities the task considers relevant.
-            return self._pointer_cls(env.task.relevant_objects, n_points=cfg.n_points)
-        return self._pointer_cls()
+            return POINTERS.make(cfg.backend, env.task.relevant_objects, **cfg.backend_options())
+        if self._pointer is None:  # a model is loaded once per agent, not per episode
+            opts = cfg.backend_options()
+            try:
+                takes_n = "n_points" in inspect.signature(self._pointer_cls).parameters
+            except (TypeError, ValueError):
+                takes_n = True
+            if not takes_n:  # a pointer without a points-per-object option (the set model options still go)
+                opts.pop("n_points")
+            self._pointer = POINTERS.make(cfg.backend, **opts)
+        return self._pointer
+
+    def _point_views(self, pointer, obs: Observation, instruction: str, art: dict) -> list[ObjectPoints2D]:
+        """Point on every configured camera; a view that fails is recorded, all failing raises the first error."""
+        answers, failures = [], {}
+        first_error: PointingError | None = None
+        for cam in self.config.pointer.views():
+            if cam not in obs.cameras:
+                raise ObservationError(f"camera {cam!r} is not observed; observed: {', '.join(obs.cameras)}")
+            try:
+                answers.append(pointer.point(obs.cameras[cam], instruction))
+            except PointingError as e:
+                failures[cam] = f"{type(e).__name__}: {e}"
+                first_error = first_error or e
+        if failures:
+            art["pointing_failures"] = failures
+        if not answers:
+            raise first_error
+        return answers
 
     # --- the episode --------------------------------------------------------------------------------------
     def run_episode(
@@ -145,10 +201,12 @@ class HiWEAgent:
                 on_frame(obs.cameras["front"].rgb if "front" in obs.cameras else world.render_rgb("front"))
             with timer(Stage.POINT.value):
                 pointer = self._make_pointer(env)
-                pointed = pointer.point(obs.cameras[self.config.pointer.camera], instruction)
+                views = self._point_views(pointer, obs, instruction, art)
+            pointed = views[0]  # the first camera's answer: pictures, HGM's colours
             art["pointed"] = pointed
+            art["pointed_views"] = views
             with timer(Stage.LIFT.value):
-                scene = lift_scene(obs, pointed, Workspace(), obstacles=self.config.planner.obstacles)
+                scene = lift_scene(obs, views, Workspace(), obstacles=self.config.planner.obstacles)
             art["scene"] = scene
             with timer(Stage.PLAN.value):
                 plan = self.planner.plan(scene, rng=rng)
@@ -170,6 +228,10 @@ class HiWEAgent:
         info["grasp_mode"] = env.world.config.grasp_mode
         if "pointed" in art:
             info["pointer_answer"] = art["pointed"].raw_text
+        if len(art.get("pointed_views", ())) > 1:
+            info["pointer_answers"] = {v.camera: v.raw_text for v in art["pointed_views"]}
+        if "pointing_failures" in art:
+            info["pointing_failures"] = art["pointing_failures"]
         if "plan" in art:
             info["plan_text"] = art["plan"].raw_text
         if "grasps" in art:
