@@ -9,5 +9,6 @@ TASKS.add("push_block", "hiwe.tasks.put_block:PushBlock")
 TASKS.add("play_jenga", "hiwe.tasks.jenga:PlayJenga")
 TASKS.add("insert_block", "hiwe.tasks.jenga:InsertBlock")
 TASKS.add("take_umbrella", "hiwe.tasks.umbrella:TakeUmbrella")
+TASKS.add("put_knife", "hiwe.tasks.knife:PutKnife")
 
 __all__ = ["TASKS"]
