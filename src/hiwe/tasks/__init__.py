@@ -10,5 +10,6 @@ TASKS.add("play_jenga", "hiwe.tasks.jenga:PlayJenga")
 TASKS.add("insert_block", "hiwe.tasks.jenga:InsertBlock")
 TASKS.add("take_umbrella", "hiwe.tasks.umbrella:TakeUmbrella")
 TASKS.add("put_knife", "hiwe.tasks.knife:PutKnife")
+TASKS.add("sort_mustard", "hiwe.tasks.mustard:SortMustard")
 
 __all__ = ["TASKS"]
