@@ -105,6 +105,17 @@ def time_parameterize(
     return q_ref, qd_ref
 
 
+def _explicit_damping_ratio(world: World) -> float:
+    """Largest ``dt * (kv + damping) / M_jj`` over the arm joints (M's diagonal with armature, at the current
+    configuration): explicit (Euler) integration of the servos' damping diverges past 2 and rings past ~1.
+    HiWE's world (no armature) is ~2; robosuite's Panda (armature 0.7-5 kg m^2) is ~0.4."""
+    m, d = world.model, world.data
+    kv = -m.actuator_biasprm[world.arm_act, 2] + m.dof_damping[world.arm_dof]
+    M = d.qM[m.dof_Madr[world.arm_dof]]
+    with np.errstate(divide="ignore"):
+        return float(np.max(m.opt.timestep * kv / np.where(M > 0, M, 0.0)))
+
+
 def _smooth(x: np.ndarray, width: int) -> np.ndarray:
     """Centred moving average along axis 0 (edges padded with the end values)."""
     if width <= 1 or len(x) == 0:
@@ -158,11 +169,11 @@ def execute_trajectory(
     if q_path.ndim != 2 or q_path.shape[1] != 7 or len(q_path) == 0 or not np.all(np.isfinite(q_path)):
         raise ExecutionError(f"trajectory must be a finite (T, 7) array, got shape {q_path.shape}")
     m, d = world.model, world.data
-    if m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER:
+    if m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER and _explicit_damping_ratio(world) > 1.0:
         warnings.warn(
-            "the world uses MuJoCo's Euler integrator: the arm servos' velocity gain is integrated explicitly and "
-            "the wrist joints chatter (~0.4 rad/s) at rest, so the arm never settles; build the world with "
-            "option.integrator = implicitfast",
+            "the world uses MuJoCo's Euler integrator: the arm servos' velocity gain is integrated explicitly and, "
+            "without enough joint inertia (armature), the wrist joints chatter (~0.4 rad/s) at rest, so the arm "
+            "never settles; build the world with option.integrator = implicitfast",
             RuntimeWarning,
             stacklevel=2,
         )
