@@ -11,5 +11,6 @@ TASKS.add("insert_block", "hiwe.tasks.jenga:InsertBlock")
 TASKS.add("take_umbrella", "hiwe.tasks.umbrella:TakeUmbrella")
 TASKS.add("put_knife", "hiwe.tasks.knife:PutKnife")
 TASKS.add("sort_mustard", "hiwe.tasks.mustard:SortMustard")
+TASKS.add("pickup_cup", "hiwe.tasks.cup:PickupCup")
 
 __all__ = ["TASKS"]
