@@ -247,6 +247,7 @@ class RuleSkill(Protocol):
 
 #: Extra skills of the rules planner (lazy "module:attribute" entries, the project's one registry mechanism).
 RULE_SKILLS = Registry("rules skill")
+RULE_SKILLS.add("stack", "hiwe.planning.skills.stack:STACK")
 
 
 @register_planner("rules")
