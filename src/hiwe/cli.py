@@ -28,7 +28,12 @@ STAGE_ORDER = ("observe", "point", "lift", "plan", "grasp", "motion_plan", "moti
 class RunConfig:
     """One episode: the task, its seed, the agent, and what to save."""
 
-    task: str = field(default="pick_and_lift", metadata={"help": "task name (hiwe tasks lists them)"})
+    suite: str = field(default="hiwe", metadata={
+        "help": "where the task comes from: hiwe (HiWE's own tasks) | robosuite (robosuite's, judged by its "
+                "_check_success)"})
+    task: str = field(default="pick_and_lift", metadata={
+        "help": "task name (hiwe tasks lists them; suite robosuite: Lift, Stack, PickPlaceCan, NutAssemblySquare, "
+                "Door)"})
     seed: int = field(default=0, metadata={"help": "episode seed"})
     instruction: str | None = field(default=None, metadata={"help": "your own instruction (overrides the task's)"})
     grasp_mode: str = field(default="friction", metadata={"help": "friction | attach (RLBench's weld-on-close)"})
@@ -57,19 +62,19 @@ def timing_table(timings: dict[str, float], sim_time: float) -> str:
 
 
 def cmd_run(ns: argparse.Namespace) -> int:
-    from hiwe.env import TaskEnv
     from hiwe.pipeline import HiWEAgent
-    from hiwe.sim.world import WorldConfig
+    from hiwe.suites import make_env
     from hiwe.viz import VideoRecorder, draw_points
 
     cfg: RunConfig = from_args(RunConfig, ns, ns.config)
-    out = Path(cfg.output_dir) / f"{cfg.task}_seed{cfg.seed}"
-    env = TaskEnv(cfg.task, WorldConfig(grasp_mode=cfg.grasp_mode))
+    prefix = "" if cfg.suite == "hiwe" else f"{cfg.suite}_"
+    out = Path(cfg.output_dir) / f"{prefix}{cfg.task}_seed{cfg.seed}"
+    env = make_env(cfg.suite, cfg.task, grasp_mode=cfg.grasp_mode)
     try:
         agent = HiWEAgent(cfg.agent())
         rec = VideoRecorder(fps=20) if cfg.video else None
-        print(f"task {cfg.task}  seed {cfg.seed}  pointer {cfg.pointer.backend}  planner {cfg.planner.backend}  "
-              f"grasp mode {cfg.grasp_mode}", flush=True)
+        print(f"suite {cfg.suite}  task {cfg.task}  seed {cfg.seed}  pointer {cfg.pointer.backend}  planner "
+              f"{cfg.planner.backend}  grasp mode {cfg.grasp_mode}", flush=True)
         result, art = agent.run_episode(env, cfg.seed, instruction=cfg.instruction,
                                         on_frame=rec.add if rec else None)
     finally:
