@@ -95,13 +95,14 @@ class RobosuiteConfig:
 
     Attributes:
         image_size: square camera resolution, pixels.
-        cameras: HiWE camera names rendered at each observation (keys of :data:`CAMERAS`).
+        cameras: HiWE camera names rendered at each observation (keys of :data:`CAMERAS`); empty: the task's
+            (:attr:`hiwe.suites.robosuite_tasks.RobosuiteTask.cameras`).
         segmentation: render instance segmentation (the oracle pointer and obstacle points need it).
         grasp_mode: only ``friction`` (robosuite's physics; no weld-on-close).
     """
 
     image_size: int = 256
-    cameras: tuple[str, ...] = ("front", "side", "wrist")
+    cameras: tuple[str, ...] = ()
     segmentation: bool = True
     grasp_mode: str = "friction"
 
@@ -162,7 +163,12 @@ class RobosuiteWorld:
         self.arm_act = self._actuator_of(self.robot.arm_joints)
         self.finger_act = self._actuator_of(self.robot.finger_joints)
         self.tcp_site = site.id
-        self.camera_ids = {c: m.camera(n).id for c, n in CAMERAS.items()}
+        names = {m.camera(i).name for i in range(m.ncam)}
+        self.camera_ids = {c: m.camera(n).id for c, n in CAMERAS.items() if n in names}
+        self.cameras = tuple(config.cameras or task.cameras)
+        missing = [c for c in self.cameras if c not in self.camera_ids]
+        if missing:
+            raise ConfigError(f"robosuite {task.name} has no camera(s) {missing}; it has {sorted(self.camera_ids)}")
         self._install_servos()
         self._build_entities(base)
         self.graspable: list[str] = []
@@ -295,8 +301,8 @@ class RobosuiteWorld:
 
     # --- cameras --------------------------------------------------------------------------------------------
     def _rs_camera(self, camera: str) -> str:
-        if camera not in CAMERAS:
-            raise ObservationError(f"unknown camera {camera!r}; valid: {', '.join(CAMERAS)}")
+        if camera not in self.camera_ids:
+            raise ObservationError(f"unknown camera {camera!r}; valid: {', '.join(self.camera_ids)}")
         return CAMERAS[camera]
 
     def intrinsics(self, camera: str) -> np.ndarray:
@@ -365,7 +371,7 @@ class RobosuiteWorld:
 
     def observe(self, instruction: str, cameras: tuple[str, ...] | None = None) -> Observation:
         """Render the configured cameras and package the robot state."""
-        frames = {c: self.render(c) for c in (cameras or self.config.cameras)}
+        frames = {c: self.render(c) for c in (cameras or self.cameras)}
         return Observation(
             cameras=frames, instruction=instruction, gripper_open=self.gripper_open,
             tcp_position=self.tcp_pose()[:3, 3].copy(), joint_positions=self.q,

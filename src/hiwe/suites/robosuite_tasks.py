@@ -37,6 +37,8 @@ class RobosuiteTask:
         entities: entity name -> robosuite body names; each body's subtree belongs to the entity.
         support: ``"table"`` (the table top is HiWE's z = 0) or a body whose top face is (``bin1``: the floor of
             the bin the object starts in).
+        cameras: HiWE camera names observed (:data:`hiwe.suites.robosuite_env.CAMERAS`); the first is pointed on
+            unless the agent says otherwise (its default, ``front``, is robosuite's ``agentview``).
         env_kwargs: extra ``robosuite.make`` options.
     """
 
@@ -45,6 +47,7 @@ class RobosuiteTask:
     relevant_objects: tuple[str, ...]
     entities: dict[str, tuple[str, ...]]
     support: str = "table"
+    cameras: tuple[str, ...] = ("front", "side", "wrist")
     env_kwargs: dict = field(default_factory=dict)
 
     def sample_instruction(self, rng: np.random.Generator) -> str:
@@ -77,6 +80,7 @@ ROBOSUITE_TASKS: dict[str, RobosuiteTask] = {
                       "left bin": ("bin2",), "milk marker": ("VisualMilk_main",),
                       "bread marker": ("VisualBread_main",), "cereal marker": ("VisualCereal_main",)},
             support="bin1",
+            cameras=("front", "bird", "wrist"),  # robosuite's bins arena has no sideview
         ),
         RobosuiteTask(
             name="NutAssemblySquare",
