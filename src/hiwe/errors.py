@@ -93,6 +93,30 @@ class UnknownCommandError(PlanParseError):
     """A step that is neither a known gripper command nor a move."""
 
 
+class LLMError(PlanningError):
+    """A language-model planner's backend failed: the endpoint or the local model, not the plan's content.
+
+    Raised after the backend's bounded retries (HTTP 429/5xx, timeouts) or plan attempts (blank or truncated
+    answers) are spent; the message names the endpoint or model and what to change.
+    """
+
+
+class LLMTimeoutError(LLMError):
+    """The endpoint did not answer within the timeout (every try)."""
+
+
+class LLMEndpointError(LLMError):
+    """The endpoint refused the request (HTTP status, connection error), or kept failing through the retries."""
+
+
+class LLMEmptyAnswerError(LLMError):
+    """The model's answer had no content (e.g. DeepSeek's JSON mode when the JSON would be invalid)."""
+
+
+class LLMTruncatedError(LLMError):
+    """The answer was cut at the token limit (``finish_reason == "length"``) even with the enlarged budget."""
+
+
 class GraspError(HiWEError):
     """No acceptable grasp was found."""
 

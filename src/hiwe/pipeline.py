@@ -22,6 +22,7 @@ from hiwe.geometry.rotations import yaw_of
 from hiwe.grasping.hgm import HGM, HGMConfig
 from hiwe.motion.plan_executor import MotionConfig
 from hiwe.perception import POINTERS
+from hiwe.planning.image2d import image_view
 from hiwe.types import (
     EpisodeResult,
     ObjectPoints2D,
@@ -72,10 +73,45 @@ class PointerConfig:
 
 @dataclass
 class PlannerConfig:
-    """Which planner (3DLLM backends come later; ``rules`` is a scripted non-LLM baseline)."""
+    """Which planner and its options: ``rules`` (scripted, non-LLM, the offline default) or a 3DLLM backend,
+    ``openai`` (any OpenAI-compatible endpoint: DeepSeek, vLLM, Ollama) or ``hf`` (a local transformers model).
 
-    backend: str = field(default="rules", metadata={"help": "planner backend (rules = scripted, non-LLM)"})
-    obstacles: bool = field(default=True, metadata={"help": "give the planner obstacle points"})
+    Fields marked ``agent`` are the agent's; the others go to the backend through ``Planner.from_config``, which
+    passes those its constructor takes and refuses one it does not take that is set away from its default. API
+    keys are never options: they come from the environment (``api_key_env`` names the variable).
+    """
+
+    backend: str = field(default="rules", metadata={
+        "agent": True, "help": "planner backend: rules (scripted, non-LLM), openai (chat endpoint), hf (local model)"})
+    obstacles: bool = field(default=True, metadata={"agent": True, "help": "give the planner obstacle points"})
+    model: str | None = field(default=None, metadata={
+        "help": "model name at the endpoint (openai; default $HIWE_LLM_MODEL) or model directory (hf)"})
+    base_url: str | None = field(default=None, metadata={
+        "help": "OpenAI-compatible endpoint (default $HIWE_LLM_BASE_URL), e.g. https://api.deepseek.com, "
+                "http://localhost:8000/v1 (vLLM), http://localhost:11434/v1 (Ollama)"})
+    api_key_env: str | None = field(default=None, metadata={
+        "help": "environment variable holding the API key (default $HIWE_LLM_API_KEY, then $DEEPSEEK_API_KEY "
+                "for deepseek.com or $OPENAI_API_KEY)"})
+    response_format: str = field(default="text", metadata={
+        "help": "text | json (JSON form in the prompt) | json_object (JSON mode, DeepSeek) | json_schema "
+                "(structured output from the plan schema: vLLM, OpenAI)"})
+    ablation: str = field(default="none", metadata={
+        "help": "planner ablation: none | 2d (plan in front-image pixels, then lift) | one_point | no_obstacles"})
+    temperature: float | None = field(default=None, metadata={
+        "help": "sampling temperature (None: the endpoint's default; greedy for hf)"})
+    max_tokens: int = field(default=8192, metadata={
+        "help": "answer token limit, reasoning included (doubled, up to 4x, to retry a truncated answer)"})
+    plan_retries: int = field(default=2, metadata={
+        "help": "attempts after the first for a rejected, blank or truncated answer (the error is fed back)"})
+    timeout_s: float = field(default=120.0, metadata={"help": "limit of one HTTP request, s (openai)"})
+    max_retries: int = field(default=2, metadata={"help": "HTTP tries after the first on 429/5xx/timeouts (openai)"})
+    retry_backoff_s: float = field(default=1.0, metadata={"help": "first wait between HTTP tries, s; doubles (openai)"})
+    send_seed: bool = field(default=True, metadata={"help": "send a seed drawn from the episode seed"})
+    cache: bool = field(default=True, metadata={
+        "help": "cache answers on disk, keyed by model, messages and parameters (never API keys)"})
+    cache_dir: str | None = field(default=None, metadata={
+        "help": "cache directory (default $HIWE_LLM_CACHE_DIR, else ~/.cache/hiwe/llm)"})
+    device: str = field(default="cpu", metadata={"help": "torch device of the local model (hf)"})
 
 
 @dataclass
@@ -117,10 +153,10 @@ class HiWEAgent:
     """
 
     def __init__(self, config: AgentConfig | None = None) -> None:
-        from hiwe.planning.base import make_planner
+        from hiwe.planning.base import make_planner_from_config
 
         self.config = config or AgentConfig()
-        self.planner = make_planner(self.config.planner.backend)
+        self.planner = make_planner_from_config(self.config.planner)
         self.hgm = HGM(self.config.hgm)
         self._pointer_cls = POINTERS.get(self.config.pointer.backend)
         self._pointer = None
@@ -207,6 +243,7 @@ class HiWEAgent:
             art["pointed_views"] = views
             with timer(Stage.LIFT.value):
                 scene = lift_scene(obs, views, Workspace(), obstacles=self.config.planner.obstacles)
+                scene = replace(scene, view=image_view(obs.cameras[pointed.camera], pointed))  # for 2d planners
             art["scene"] = scene
             with timer(Stage.PLAN.value):
                 plan = self.planner.plan(scene, rng=rng)

@@ -153,6 +153,31 @@ class Workspace:
 
 
 @dataclass(frozen=True)
+class ImageView:
+    """The image a pointer pointed in, with what is needed to lift pixels: for planners that plan in image
+    coordinates (the ``2d`` planner ablation, :mod:`hiwe.planning.image2d`) and then lift their waypoints.
+
+    Attributes:
+        camera: the camera's name (``front`` by default).
+        K: (3, 3) OpenCV intrinsics, pixels.
+        T_world_camera: (4, 4) camera-to-world transform (OpenCV camera axes).
+        depth: (H, W) float32 metres along the camera z axis; NaN where invalid.
+        points: object name -> (N, 2) float64 pixel coordinates (u, v), the pointer's points, in its order.
+    """
+
+    camera: str
+    K: np.ndarray
+    T_world_camera: np.ndarray
+    depth: np.ndarray
+    points: dict[str, np.ndarray]
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) in pixels."""
+        return self.depth.shape[1], self.depth.shape[0]
+
+
+@dataclass(frozen=True)
 class SceneDescription:
     """The textual 3D scene a planner reads, before it is written as text.
 
@@ -163,6 +188,8 @@ class SceneDescription:
         workspace: the end-effector workspace box.
         gripper_open: current gripper state.
         tcp_position: (3,) current tool-centre-point position, metres.
+        view: the pointed camera's image, K, T and depth with the pointer's 2D points (the pipeline attaches it),
+            or None. Only image-coordinate planners (the ``2d`` ablation) read it.
     """
 
     instruction: str
@@ -171,6 +198,7 @@ class SceneDescription:
     workspace: Workspace
     gripper_open: bool
     tcp_position: np.ndarray
+    view: ImageView | None = None
 
     def object(self, name: str) -> SceneObject:
         """The object called ``name``; KeyError listing the known names otherwise."""

@@ -7,13 +7,15 @@ so that they are validated by the same rules.
 
 Registry: one dict, planner name -> ``"module:Class"``, so that looking a planner up imports only its own module
 (``import hiwe.planning`` stays light, and a backend's optional dependencies are imported only when it is
-made). Built-in planners are declared in :data:`_BUILTIN` and decorated with :func:`register_planner` in their
+made). Built-in planners are declared in :data:`PLANNERS` and decorated with :func:`register_planner` in their
 module (the decorator checks that both agree); planners outside this package register by being decorated, once
 their module is imported.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import TypeVar
@@ -34,6 +36,16 @@ class Planner(ABC):
 
     #: the registry name (set by :func:`register_planner`).
     name: str = ""
+
+    @classmethod
+    def from_config(cls, config: object) -> Planner:
+        """Construct from a planner config dataclass (e.g. :class:`hiwe.pipeline.PlannerConfig`).
+
+        Each config field named like a keyword of ``__init__`` is passed; fields whose metadata has ``"agent":
+        True`` (``backend``, ``obstacles``) belong to the agent and are skipped. A field this planner does not take
+        but that is set away from its default is a :class:`~hiwe.errors.ConfigError` (never silently ignored).
+        """
+        return cls(**config_options(cls, config))
 
     @abstractmethod
     def plan(self, scene: SceneDescription, *, rng: np.random.Generator | None = None) -> Plan:
@@ -56,6 +68,8 @@ class Planner(ABC):
 #: for the planners in this package; planners elsewhere register by being decorated with :func:`register_planner`.
 PLANNERS = Registry("planner")
 PLANNERS.add("rules", "hiwe.planning.rules:RulesPlanner")
+PLANNERS.add("openai", "hiwe.planning.openai_chat:OpenAIPlanner")
+PLANNERS.add("hf", "hiwe.planning.hf:HFPlanner")
 
 P = TypeVar("P", bound=type[Planner])
 
@@ -94,6 +108,42 @@ def planner_class(name: str) -> type[Planner]:
         raise ConfigError(f"{cls.__module__}:{cls.__qualname__} is declared as planner {name!r} but is not "
                           f"decorated @register_planner({name!r})")
     return cls
+
+
+def config_options(cls: type[Planner], config: object) -> dict[str, object]:
+    """The options of ``config`` (a dataclass) that ``cls.__init__`` takes, as keyword arguments.
+
+    Raises:
+        ConfigError: a field ``cls`` does not take is set away from its default (the message lists what it takes).
+    """
+    params = inspect.signature(cls).parameters
+    taken = [n for n, p in params.items() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    options, refused = {}, []
+    for f in dataclasses.fields(config):  # type: ignore[arg-type]
+        if (f.metadata or {}).get("agent"):
+            continue
+        value = getattr(config, f.name)
+        if f.name in taken:
+            options[f.name] = value
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+        if value != default:
+            refused.append(f"{f.name}={value!r}")
+    if refused:
+        raise ConfigError(f"planner {cls.name or cls.__name__!r} does not take {', '.join(refused)}; its options are: "
+                          f"{', '.join(taken) or 'none'}")
+    return options
+
+
+def make_planner_from_config(config: object) -> Planner:
+    """The planner ``config.backend`` names, built by its :meth:`Planner.from_config` (only the options it takes).
+
+    Raises:
+        UnknownNameError: unknown backend (the message lists the valid ones).
+        ConfigError: a bad option, or an option set that this backend does not take.
+    """
+    return planner_class(config.backend).from_config(config)  # type: ignore[attr-defined]
 
 
 def make_planner(name: str, **options: object) -> Planner:

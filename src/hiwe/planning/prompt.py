@@ -70,6 +70,8 @@ def _workspace_line(ws: Workspace) -> str:
 
 def _object_block(i: int, obj: SceneObject, max_points: int) -> list[str]:
     pts = np.asarray(obj.points, dtype=float).reshape(-1, 3)
+    if len(pts) == 1:  # e.g. the "one_point" ablation: no extent to report
+        return [f'{i}. "{obj.name}"', f"   one point: {_pt(pts[0])} (its size is not known)"]
     shown = subsample_points(pts, max_points)
     count = f"{len(pts)} points" if len(shown) == len(pts) else f"{len(shown)} of {len(pts)} points"
     c, e = np.asarray(obj.center, dtype=float), np.asarray(obj.extent, dtype=float)
