@@ -20,6 +20,7 @@ from hiwe.errors import ConfigError, HiWEError  # noqa: E402
 from hiwe.grasping.hgm import HGMConfig  # noqa: E402
 from hiwe.perception.cli import add_point_eval_command  # noqa: E402
 from hiwe.pipeline import AgentConfig, MotionConfig, PlannerConfig, PointerConfig  # noqa: E402
+from hiwe.planning.cli import add_plan_command  # noqa: E402
 
 STAGE_ORDER = ("observe", "point", "lift", "plan", "grasp", "motion_plan", "motion_execute", "evaluate")
 
@@ -147,6 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     tasks.add_argument("--render", metavar="DIR", help="also write a front-camera picture of each task to DIR")
     tasks.add_argument("--seed", type=int, default=0, help="episode seed of the rendered scenes")
     tasks.set_defaults(func=cmd_tasks)
+    add_plan_command(sub)  # hiwe plan (hiwe.planning.cli)
     add_point_eval_command(sub)  # hiwe point-eval (hiwe.perception.cli)
     from hiwe.eval.cli import add_parsers as add_eval_parsers
 
