@@ -60,6 +60,8 @@ def episode_key(cfg_hash: str, task: str, seed: int, episode: int) -> str:
 class EvalConfig:
     """An evaluation run: which tasks, how many seed groups and episodes, the agent, where and how to run."""
 
+    suite: str = field(default="hiwe", metadata={
+        "help": "where the tasks come from: hiwe (HiWE's own) | robosuite (robosuite's, judged by its _check_success)"})
     tasks: tuple[str, ...] | None = field(default=None, metadata={
         "help": "comma-separated task names or 'all'; unset: the preset's tasks, else all"})
     seeds: int = field(default=3, metadata={"help": "seed groups (the paper's '3 seeds')"})
@@ -111,6 +113,9 @@ class EvalConfig:
 
         if self.grasp_mode not in GRASP_MODES:
             raise ConfigError(f"grasp_mode must be one of {GRASP_MODES}, got {self.grasp_mode!r}")
+        from hiwe.suites import SUITES
+
+        SUITES.get(self.suite)  # UnknownNameError lists the suites
         if self.timeout_s < 0 or self.threads_per_worker < 0:
             raise ConfigError("timeout_s and threads_per_worker must be >= 0")
 

@@ -196,28 +196,33 @@ def _check_backends(v: Variant) -> None:
 
 
 def resolve_tasks(cfg: EvalConfig) -> list[str]:
-    """The run's tasks: ``--tasks`` (``all`` = every registered task), else the preset's, else all.
+    """The run's tasks: ``--tasks`` (``all`` = every task of the run's suite), else the preset's, else all.
 
     Raises:
-        UnknownNameError: a task that is not registered (the message lists the registered ones).
+        UnknownNameError: a task that is not in the suite (the message lists the suite's tasks).
     """
-    from hiwe.tasks import TASKS
+    from hiwe.errors import UnknownNameError
+    from hiwe.suites import SUITES
 
+    known = SUITES.get(cfg.suite).tasks()
     names: tuple[str, ...] = cfg.tasks or ()
     from_preset = not names and cfg.preset is not None
     if from_preset:
+        if cfg.suite != "hiwe":
+            raise ConfigError(f"preset {cfg.preset!r} runs HiWE's own tasks; with suite {cfg.suite!r} choose tasks "
+                              f"with --tasks ({', '.join(known)})")
         names = PRESETS.get(cfg.preset).tasks
     if not names or list(names) == ["all"]:
-        return TASKS.names()
+        return list(known)
     out: list[str] = []
     for n in names:
         if n == "all":
             raise ConfigError("'all' cannot be combined with task names")
-        if n not in TASKS:
+        if n not in known:
             if from_preset:
                 raise ConfigError(f"preset {cfg.preset!r} runs the paper's task {n!r}, which is not registered here "
-                                  f"(registered: {', '.join(TASKS.names())}); choose tasks with --tasks")
-            TASKS.get(n)  # UnknownNameError lists the registered tasks
+                                  f"(registered: {', '.join(known)}); choose tasks with --tasks")
+            raise UnknownNameError("task", n, list(known))
         if n not in out:
             out.append(n)
     return out

@@ -1,6 +1,7 @@
 """Running episodes in a worker: one function for every backend (local processes, Ray actors, inline).
 
-A worker keeps one :class:`~hiwe.env.TaskEnv` per task it has met (at most :data:`MAX_ENVS`, least recently used
+A worker keeps one environment (:func:`hiwe.suites.make_env`: a :class:`~hiwe.env.TaskEnv`, or a robosuite task's
+:class:`~hiwe.suites.robosuite_env.RobosuiteEnv`) per task it has met (at most :data:`MAX_ENVS`, least recently used
 closed first: the run orders episodes by task, so a worker rebuilds rarely) and one agent per configuration; each
 episode is reset from its own seed, so what ran before in the same worker never matters.
 
@@ -51,7 +52,7 @@ def base_record(item: dict) -> dict:
         "key": item["key"], "variant": item["variant"], "config_hash": item["config_hash"], "task": item["task"],
         "seed": item["seed"], "episode": item["episode"], "episode_seed": item["episode_seed"],
         "config": {"agent": item["agent"], "world": {"grasp_mode": item.get("grasp_mode", "friction")},
-                   "task": item["task"], "seed": item["seed"], "episode": item["episode"],
+                   "task": item["task"], "suite": item.get("suite", "hiwe"), "seed": item["seed"], "episode": item["episode"],
                    "episode_seed": item["episode_seed"]},
     }
 
@@ -76,25 +77,24 @@ class WorkerCache:
     """The environments and agents one worker reuses across episodes."""
 
     def __init__(self) -> None:
-        self.envs: OrderedDict[tuple[str, str], object] = OrderedDict()
+        self.envs: OrderedDict[tuple, object] = OrderedDict()
         self.agents: dict[str, object] = {}
 
-    def env(self, task: str, grasp_mode: str = "friction"):
-        from hiwe.env import TaskEnv
-        from hiwe.sim.world import WorldConfig
+    def env(self, task: str, grasp_mode: str = "friction", suite: str = "hiwe"):
+        from hiwe.suites import make_env
 
-        key = (task, grasp_mode)
+        key = (task, grasp_mode, suite)
         if key in self.envs:
             self.envs.move_to_end(key)
             return self.envs[key]
         while len(self.envs) >= MAX_ENVS:
             _, old = self.envs.popitem(last=False)
             old.close()
-        env = TaskEnv(task, WorldConfig(grasp_mode=grasp_mode))
+        env = make_env(suite, task, grasp_mode=grasp_mode)
         self.envs[key] = env
         return env
 
-    def drop_env(self, key: tuple[str, str]) -> None:
+    def drop_env(self, key: tuple) -> None:
         env = self.envs.pop(key, None)
         if env is not None:
             try:
@@ -144,7 +144,7 @@ def run_item(item: dict, cache: WorkerCache) -> dict:
     from hiwe.errors import HiWEError
 
     t0 = time.perf_counter()
-    env_key = (item["task"], item.get("grasp_mode", "friction"))
+    env_key = (item["task"], item.get("grasp_mode", "friction"), item.get("suite", "hiwe"))
     try:
         env = cache.env(*env_key)
         agent = cache.agent(item["config_hash"], item["agent"])
