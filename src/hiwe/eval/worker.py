@@ -52,7 +52,8 @@ def base_record(item: dict) -> dict:
         "key": item["key"], "variant": item["variant"], "config_hash": item["config_hash"], "task": item["task"],
         "seed": item["seed"], "episode": item["episode"], "episode_seed": item["episode_seed"],
         "config": {"agent": item["agent"], "world": {"grasp_mode": item.get("grasp_mode", "friction")},
-                   "task": item["task"], "suite": item.get("suite", "hiwe"), "seed": item["seed"], "episode": item["episode"],
+                   "task": item["task"], "suite": item.get("suite", "hiwe"),
+                   "seed": item["seed"], "episode": item["episode"],
                    "episode_seed": item["episode_seed"]},
     }
 
