@@ -53,6 +53,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=20, help="scenes per task per run")
     ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--tasks", default="", help="comma list of tasks (default: every registered task)")
     ap.add_argument("--qwen-samples", type=int, default=30, help="samples for the tiny-Qwen latency figure")
     ap.add_argument("--write", help="write the figures into this BENCHMARKS.md")
     args = ap.parse_args()
@@ -68,13 +69,14 @@ def main() -> None:
             oracles[s.target] = POINTERS.make("oracle", (s.target,), n_points=5)
         return oracles[s.target]
 
+    tasks = [t for t in args.tasks.split(",") if t] or TASKS.names()
     chance = ChancePointer()
     t0 = time.perf_counter()
     scores = run_benchmark({ORACLE_COLUMN: oracle_for, "chance": lambda s: chance},
-                           lambda r: generate(None, "test", r, args.scenes), runs=args.runs)
+                           lambda r: generate(tasks, "test", r, args.scenes), runs=args.runs)
     t_pass = time.perf_counter() - t0
     n_samples = sum(len(run) for run in scores[ORACLE_COLUMN])
-    n_scenes = args.scenes * len(TASKS.names()) * args.runs
+    n_scenes = args.scenes * len(tasks) * args.runs
     sums = {ORACLE_COLUMN: summarize(scores[ORACLE_COLUMN]),
             "random points (chance floor)": summarize(scores["chance"])}
     table = format_table(sums)
@@ -111,15 +113,16 @@ def main() -> None:
         body = "\n".join([
             "## Point accuracy (`benchmarks/bench_point_eval.py`, `hiwe point-eval`)",
             "",
-            f"Command: `python benchmarks/bench_point_eval.py --scenes {args.scenes} --runs {args.runs} --write "
-            f"BENCHMARKS.md` (commit {git_rev()}). Machine: {machine()}.",
+            f"Command: `python benchmarks/bench_point_eval.py --scenes {args.scenes} --runs {args.runs}"
+            f"{' --tasks ' + args.tasks if args.tasks else ''} --write BENCHMARKS.md` (commit {git_rev()}). "
+            f"Machine: {machine()}.",
             f"Equivalent CLI for the oracle: `hiwe point-eval --pointer oracle --scenes {args.scenes} --runs "
-            f"{args.runs}`.",
+            f"{args.runs}{' --tasks ' + args.tasks if args.tasks else ''}`.",
             "",
             "Metric: % of predicted points inside the target mask (points outside the image and failed answers "
             f"are misses), mean ± sample std over {args.runs} runs; each run has its own scenes. Data: the "
             f"generated referring set, held-out test split (unseen seeds and phrasings), front camera 256 x 256, "
-            f"tasks {', '.join(TASKS.names())}, {args.scenes} scenes per task per run.",
+            f"tasks {', '.join(tasks)}, {args.scenes} scenes per task per run.",
             "",
             table,
             "",
