@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from hiwe.pipeline import HiWEAgent
 
@@ -28,8 +27,7 @@ def test_the_arm_holds_still_under_the_servos(lift_env):
     assert np.max(np.abs(w.data.qvel[w.arm_dof])) < 1e-3
 
 
-@pytest.mark.slow
-def test_lift_succeeds_for_fixed_seeds(lift_env):
+def test_lift_succeeds_for_fixed_seeds(lift_env):  # ~10 s: kept in the fast tier
     agent = HiWEAgent()
     results = [agent.run_episode(lift_env, seed)[0] for seed in range(5)]
     ok = [r.success for r in results]
