@@ -74,6 +74,12 @@ def test_two_workers_give_the_same_results_as_one(reference, tmp_path):
     assert len(read_records(tmp_path)) == 4
 
 
+def test_inline_backend_matches(reference, tmp_path):
+    run = run_eval(dataclasses.replace(_cfg(tmp_path, backend="inline"), seeds=1, episodes=1), progress=False)
+    assert run.ran == 1 and _outcomes(run.records) == {k: v for k, v in reference.items() if k.endswith("/0/0")}
+    assert run.records[0]["worker"].endswith(f":{os.getpid()}")
+
+
 def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
