@@ -87,6 +87,7 @@ class ChatServer:
 def handler(state: ChatServer):
     class Handler(BaseHTTPRequestHandler):
         protocol_version = "HTTP/1.1"
+        disable_nagle_algorithm = True  # headers and body go in separate writes: no 40 ms delayed-ACK stall
 
         def log_message(self, *args: Any) -> None:  # quiet
             pass

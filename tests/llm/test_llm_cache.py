@@ -102,3 +102,9 @@ def test_default_directory(monkeypatch, tmp_path):
     monkeypatch.delenv("HIWE_LLM_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
     assert default_cache_dir() == tmp_path / "x" / "hiwe" / "llm"
+
+
+def test_an_answer_echoing_the_key_is_used_but_not_stored(chat_server, block_scene, good_plan, llm_env):
+    chat_server.script = [ok(good_plan, reasoning_content=f"the key is {API_KEY}")]
+    plan = planner(chat_server).plan(block_scene)
+    assert len(plan.waypoints) == 6 and len(ResponseCache(llm_env)) == 0

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from hiwe.deps import require
-from hiwe.errors import ConfigError
+from hiwe.errors import ConfigError, LLMError
 from hiwe.planning.base import register_planner
 from hiwe.planning.llm import Completion, LLMPlanner
 
@@ -128,8 +128,11 @@ class HFPlanner(LLMPlanner):
                 torch.manual_seed(int(params["seed"]))
         else:
             kw.update(do_sample=False, temperature=None, top_p=None, top_k=None)
-        with torch.no_grad():
-            out = lm.generate(**enc, **kw)
+        try:
+            with torch.no_grad():
+                out = lm.generate(**enc, **kw)
+        except RuntimeError as e:  # e.g. out of memory on the device: a backend failure, typed
+            raise LLMError(f"planner 'hf' ({self.path} on {self.device}): generate failed: {e}") from e
         new = out[0, n_prompt:].tolist()
         stopped = bool(eos) and any(t in eos for t in new)
         finish = "stop" if stopped or len(new) < limit else "length"

@@ -318,7 +318,10 @@ class LLMPlanner(Planner):
                 return Completion.from_dict(hit, cached=True)
         c = self._generate(messages, params)
         if self.cache is not None and key is not None:
-            self.cache.put(key, c.to_dict())
+            try:
+                self.cache.put(key, c.to_dict())
+            except ValueError:  # the answer echoes an API key: it is used, but never written to disk
+                pass
         return c
 
     def plan(self, scene: SceneDescription, *, rng: np.random.Generator | None = None) -> Plan:
