@@ -328,3 +328,11 @@ def test_a_missing_client_names_the_install_command(monkeypatch):
     monkeypatch.setitem(sys.modules, "openai", None)  # as if not installed
     with pytest.raises(MissingDependencyError, match=r"pip install 'hiwe\[llm\]'"):
         make_planner("openai", model="m", base_url="http://127.0.0.1:9/v1")
+
+
+def test_a_response_that_is_not_a_chat_completion_is_an_endpoint_error(chat_server, block_scene):
+    from llm_server import Reply
+
+    chat_server.script = [Reply({"unexpected": True})]
+    with pytest.raises(LLMEndpointError, match="no choices"):
+        planner(chat_server, max_retries=0).plan(block_scene)

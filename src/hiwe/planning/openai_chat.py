@@ -200,6 +200,8 @@ class OpenAIPlanner(LLMPlanner):
             except openai.APIConnectionError as e:
                 last = e
                 continue
+            except openai.APIError as e:  # e.g. a response that is not a chat completion
+                raise LLMEndpointError(f"{where}: {self._scrub(_short(e))}") from None
             return self._completion(resp, where)
         if isinstance(last, openai.APITimeoutError):
             raise LLMTimeoutError(f"{where}: no answer within {self.timeout_s:g} s in {tries} tr"
