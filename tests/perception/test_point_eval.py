@@ -68,8 +68,9 @@ def test_summary_is_mean_and_sample_std_over_runs_per_category():
     assert st["a"].std == pytest.approx(np.std([50, 100, 50], ddof=1))
     assert st["b"].samples_per_run == 1 and st["all"].mean == pytest.approx(np.mean([200 / 3, 50, 50]))
     table = format_table({"m": st, "oracle": st}, failures_of="m")
-    assert "| a | 1.3 | 66.7 ± 28.9 | 66.7 ± 28.9 | 0.0 |" in table
-    assert table.splitlines()[-1] == "| all | 2.3 | 55.6 ± 9.6 | 55.6 ± 9.6 | 0.0 |"
+    assert table.splitlines()[0] == "| category | samples/run | m | failed/run | oracle |"
+    assert "| a | 1.3 | 66.7 ± 28.9 | 0.0 | 66.7 ± 28.9 |" in table
+    assert table.splitlines()[-1] == "| all | 2.3 | 55.6 ± 9.6 | 0.0 | 55.6 ± 9.6 |"
 
 
 def test_generated_set_is_deterministic_with_held_out_seeds_and_phrasings():
@@ -178,7 +179,7 @@ def test_cli_point_eval_of_a_model_on_roborefit_beside_the_oracle(tmp_path, caps
                "--output_dir", str(tmp_path / "out")])
     out = capsys.readouterr().out
     assert rc == 0
-    assert "| testA | 1 | 50.0 ± 0.0 | 100.0 ± 0.0 | 0.0 |" in out
+    assert "| testA | 1 | 50.0 ± 0.0 | 0.0 | 100.0 ± 0.0 |" in out
     assert len(chat_server.requests) == 2  # one per run
 
 

@@ -167,11 +167,13 @@ def format_table(summaries: dict[str, dict[str, CategoryStats]], failures_of: st
 
     Args:
         summaries: column name -> :func:`summarize` output (the first column gives the rows' sample counts).
-        failures_of: add a "failed/run" column for this column's pointer.
+        failures_of: add a "failed/run" column (failed answers per run) right after this pointer's column.
     """
     cols = list(summaries)
     first = summaries[cols[0]]
-    head = ["category", "samples/run", *cols] + (["failed/run"] if failures_of else [])
+    head = ["category", "samples/run"]
+    for c in cols:
+        head += [c] + (["failed/run"] if c == failures_of else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for cat, st in first.items():
         n = st.samples_per_run
@@ -179,8 +181,7 @@ def format_table(summaries: dict[str, dict[str, CategoryStats]], failures_of: st
         for c in cols:
             x = summaries[c].get(cat)
             cells.append(f"{x.mean:.1f} ± {x.std:.1f}" if x else "-")
-        if failures_of:
-            x = summaries[failures_of].get(cat)
-            cells.append(f"{x.failed_per_run:.1f}" if x else "-")
+            if c == failures_of:
+                cells.append(f"{x.failed_per_run:.1f}" if x else "-")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
