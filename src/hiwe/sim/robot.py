@@ -52,6 +52,10 @@ class RobotSpec:
         return np.asarray(self.origin, dtype=float)
 
 
+#: Distance from the Panda hand body's origin to the fingertip pads' centre along its z axis, metres (robosuite's
+#: gripper model: pads' centre at z = 0.0524 + 0.056 - 0.015); HiWE's world puts its ``tcp`` site there.
+PANDA_PAD_CENTRE_Z = 0.0934
+
 #: robosuite's Franka Panda as composed in HiWE's own world (:mod:`hiwe.sim.world`, under the ``panda/`` prefix).
 PANDA = RobotSpec(
     arm_joints=tuple(f"panda/joint{i}" for i in range(1, 8)),
