@@ -24,6 +24,8 @@ import numpy as np
 
 from hiwe.sim.world import World
 
+#: A held object closer than this to an environment geom when the checker is made touches it (metres).
+HELD_TOUCH = 5e-4
 #: contype / conaffinity bits of the private model: robot-like geoms collide with each other through the model's
 #: own bit 0, environment geoms only with robot-like ones through bit 1.
 _ENV_BIT = 2
@@ -51,7 +53,9 @@ class CollisionChecker:
             about to be grasped, for the last centimetres of an approach). The robot (1) cannot be ignored.
         allow_initial_contacts: contacts of robot (or held-object) geoms that exist in the snapshot are allowed
             as long as they get no deeper than ``initial_slack`` beyond their snapshot depth (a held object
-            between the fingers, a fingertip resting on the table after a push).
+            between the fingers, a fingertip resting on the table after a push). A held object's near-contacts
+            (closer than :data:`HELD_TOUCH`: a grasped brick resting on the layer below) count as contacts at
+            depth 0, so that it may slide along what it rests on.
         margin: penetration tolerance, metres: a contact is a collision when its signed distance is below
             ``-margin``. Negative values demand clearance (e.g. -0.01 keeps robot geoms 1 cm from everything
             but themselves; self-contacts are never tolerated beyond ``max(margin, 0)``).
@@ -158,6 +162,27 @@ class CollisionChecker:
             for g1, g2, dist in self._bad_contacts():
                 key = (min(g1, g2), max(g1, g2))
                 self._allowed[key] = min(self._allowed.get(key, np.inf), dist)
+            if attached:
+                self._allow_held_touches(is_attached)
+
+    def _allow_held_touches(self, is_attached: np.ndarray) -> None:
+        """Count a held object's near-contacts (within :data:`HELD_TOUCH` of the environment) as initial contacts
+        at depth 0: a grasped brick resting on the layer below, or against its neighbour, may slide along them
+        (up to ``initial_slack`` deep), as it may along surfaces it already penetrates."""
+        m, d = self.model, self.data
+        saved = m.geom_margin.copy()
+        m.geom_margin[is_attached] = np.maximum(m.geom_margin[is_attached], HELD_TOUCH)
+        try:
+            mujoco.mj_collision(m, d)
+            for i in range(d.ncon):
+                g1, g2 = int(d.contact.geom[i, 0]), int(d.contact.geom[i, 1])
+                if is_attached[g1] == is_attached[g2] or self._robotlike[g1] and self._robotlike[g2]:
+                    continue
+                if d.contact.dist[i] < HELD_TOUCH:
+                    key = (min(g1, g2), max(g1, g2))
+                    self._allowed[key] = min(self._allowed.get(key, np.inf), float(d.contact.dist[i]), 0.0)
+        finally:
+            m.geom_margin[:] = saved
 
     # --- setup helpers ---------------------------------------------------------------------------------------
     @staticmethod

@@ -247,6 +247,8 @@ class RuleSkill(Protocol):
 
 #: Extra skills of the rules planner (lazy "module:attribute" entries, the project's one registry mechanism).
 RULE_SKILLS = Registry("rules skill")
+RULE_SKILLS.add("jenga_pull", "hiwe.planning.skills.jenga:JENGA_PULL")
+RULE_SKILLS.add("jenga_insert", "hiwe.planning.skills.jenga:JENGA_INSERT")
 RULE_SKILLS.add("bin_place", "hiwe.planning.skills.bin_place:BIN_PLACE")
 RULE_SKILLS.add("stack", "hiwe.planning.skills.stack:STACK")
 

@@ -92,7 +92,7 @@ class _JengaScene(Task):
         brick = builder.add_body("protruding block", pos=[0.4, 0.0, TARGET_Z])
         brick.add_freejoint(name="obj/protruding block/free")
         brick.add_geom(name="obj/protruding block/geom", type=mujoco.mjtGeom.mjGEOM_BOX,
-                       size=[s / 2 for s in TARGET], rgba=list(rgba("orange")), mass=TARGET_MASS,
+                       size=[s / 2 for s in TARGET], rgba=list(rgba("azure")), mass=TARGET_MASS,
                        friction=[1.0, 0.005, 0.0001], condim=4)
         builder.set_graspable("protruding block")
 
@@ -138,18 +138,19 @@ class PlayJenga(_JengaScene):
     **Task Description**
         A jenga tower of 14 static bricks (0.2 x 0.0667 x 0.0333 m, five layers of three, layers 1/3/5 with the
         long axis along the root's x, layers 2/4 along its y) and one dynamic, graspable target brick (MA's
-        0.1805 x 0.0602 x 0.0301 m, 0.327 kg, orange) in layer 4's middle slot, sticking 7 cm out of the tower
-        towards the root's +y. The robot must take it out: a horizontal grasp of the brick's end, pulled along its
-        axis. The tower is static, as in the spec, so it cannot topple.
+        0.1805 x 0.0602 x 0.0301 m, 0.327 kg) in layer 4's middle slot, sticking 7 cm out of the tower towards the
+        root's +y. The target brick is azure blue (our choice: a colour far from the tower's wood). The robot must
+        take it out: a side grasp of the brick's end from outside the tower, pulled along its axis. The tower is
+        static, as in the spec, so it cannot topple; the slot leaves the brick 4.6 mm on each side and above.
 
     **Randomizations**
-        The task root is drawn uniformly in x 0.32..0.38 m, y -0.05..0.05 m of the robot base frame, with yaw
-        -45 deg + U(-22.5, 22.5) deg (MA: the root yawed -45 deg, then +-22.5 deg at reset), so the brick sticks
-        out towards the front camera and the robot's left. The root range is our choice: the whole tower stays in
-        the front camera's view, clear of the robot's base, and the pull (to 0.25 m along the brick's axis from
-        the root) within reach of a horizontal grasp. Layer heights are the spec's raised by 1.65 mm so that the
-        bottom layer rests on the table; the target brick rests on layer 3. The instruction variant is drawn by
-        the seed.
+        The task root is drawn uniformly in x 0.27..0.31 m, y -0.04..0.04 m of the robot base frame (the spec's
+        robot base sits about 0.27 m behind the root), with yaw -45 deg + U(-22.5, 22.5) deg (MA: the root yawed
+        -45 deg, then +-22.5 deg at reset), so the brick sticks out towards the front camera and the robot's left.
+        The root range is our choice: the whole tower stays in the front camera's view, and the grasp of the
+        brick's end and the pull 0.16 m beyond it within the Panda's reach. Layer heights are the spec's raised by
+        1.65 mm so that the bottom layer rests on the table; the target brick rests on layer 3. The instruction
+        variant is drawn by the seed.
 
     **Success Conditions**
         The brick's centre has moved at least 0.13 m outwards along its axis (horizontal projection; MA's ">= ~0.13
@@ -161,8 +162,10 @@ class PlayJenga(_JengaScene):
     PULL = 0.13
 
     def reference_plan(self, world: World) -> Plan:
-        """PRIVILEGED: the spec's demo with the true pose: a horizontal grasp of the brick's end from outside the
-        tower (fingers closing across its width), pulled 0.16 m straight out along its axis."""
+        """PRIVILEGED: the spec's demo with the true pose: a side grasp of the brick's end from outside the tower
+        (the gripper pointing back along the brick's axis, pitched 30 degrees down so that the Panda reaches it
+        over the whole randomisation; the spec's demo is horizontal), fingers closing across the brick's width,
+        then a straight pull of 0.16 m along its axis."""
         p, _ = self.pose_of(world, "protruding block")
         u = self._axis
         end = p + u * (TARGET[1] / 2)  # centre of the brick's outer end face
@@ -193,7 +196,7 @@ class InsertBlock(_JengaScene):
         instruction wording is ours (no public source has one).
 
     **Randomizations**
-        As Play_jenga: root uniform in x 0.32..0.38 m, y -0.05..0.05 m, yaw -45 deg + U(-22.5, 22.5) deg.
+        As Play_jenga: root uniform in x 0.27..0.31 m, y -0.04..0.04 m, yaw -45 deg + U(-22.5, 22.5) deg.
 
     **Success Conditions**
         The brick's outer end sticks out of the tower face by at most 1 cm (it was pushed in at least 6 cm of its
@@ -205,18 +208,21 @@ class InsertBlock(_JengaScene):
     instructions: ClassVar[tuple[str, ...]] = _INSTRUCTIONS_INSERT
     MAX_PROTRUSION = 0.01
     MAX_RECESS = 0.02
+    #: a flatter push than the pull's grasp: pressing down on the brick's end wedges it under layer 5
+    PITCH_DEG = 10.0
 
     def reference_plan(self, world: World) -> Plan:
-        """PRIVILEGED: closed fingers (closing axis horizontal, so they fit the slot) behind the brick's end
-        face, then a straight push along its axis until the fingertips are 3 mm short of the tower face."""
+        """PRIVILEGED: closed fingers (closing axis horizontal, so they fit the slot; pitched 10 degrees down)
+        behind the brick's end face, then a straight push along its axis until the fingertips are 2 mm short of
+        the tower face."""
         p, _ = self.pose_of(world, "protruding block")
         u = self._axis
         end = p + u * (TARGET[1] / 2)
         face = self._local(world, (TARGET_XY[0], FACE_Y, 0.0))
         face_d = float((face - p)[:2] @ u[:2])  # tower face, along the axis from the brick centre
-        # the closed fingertips' upper front corner leads the TCP by 1.6 cm along the axis at a 30-degree pitch
+        # the closed fingertips' upper front corner leads the TCP along the axis (1.3 cm ahead, 1 cm half-width)
         tip = 0.013 * np.cos(np.deg2rad(self.PITCH_DEG)) + 0.01 * np.sin(np.deg2rad(self.PITCH_DEG))
-        stop = p + u * (face_d + tip + 0.003)
+        stop = p + u * (face_d + tip + 0.002)
         stop[2] = p[2]
         app = self._approach()
         return self.plan_from_lines([

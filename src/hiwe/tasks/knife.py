@@ -161,7 +161,7 @@ class PutKnife(Task):
     def _held(self, world: World) -> bool:
         if world.attached == "knife":
             return True
-        d, m = world.data, world.model
+        d = world.data
         ke = world.entity_ids["knife"]
         for c in d.contact[: d.ncon]:
             e1, e2 = world.geom_entity[c.geom1], world.geom_entity[c.geom2]
