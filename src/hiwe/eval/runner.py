@@ -112,7 +112,7 @@ def run_eval(cfg: EvalConfig, *, progress: bool = True, log: Callable[[str], Non
             return rec is None or (cfg.retry_errors and rec.get("outcome") == "error")
 
         pending = [it for it in items if todo(it)]
-        n_workers = 0
+        n_workers = ran = 0
         broken: dict[str, tuple[str, str]] = {}  # config hash -> (variant, configuration error)
         if pending:
             _write_manifest(cfg, variants, tasks, len(items), len(pending))
@@ -132,10 +132,15 @@ def run_eval(cfg: EvalConfig, *, progress: bool = True, log: Callable[[str], Non
                     for rec in stream:
                         if rec.get("failed_stage") == "config":
                             broken[rec["config_hash"]] = (rec["variant"], rec["failure_reason"])
-                            log(f"hiwe eval: variant {rec['variant']!r} cannot run: {rec['failure_reason']}; "
-                                "its episodes are skipped")
+                            msg = (f"hiwe eval: variant {rec['variant']!r} cannot run: {rec['failure_reason']}; "
+                                   "its episodes are skipped")
+                            if bar is not None:
+                                bar.write(msg, file=sys.stderr)
+                            else:
+                                log(msg)
                             continue
                         store.append(rec)
+                        ran += 1
                         counts["ok" if rec["success"] else ("err" if rec["outcome"] == "error" else "fail")] += 1
                         if bar is not None:
                             bar.set_postfix(counts, refresh=False)
@@ -146,7 +151,6 @@ def run_eval(cfg: EvalConfig, *, progress: bool = True, log: Callable[[str], Non
         else:
             log(f"hiwe eval: all {len(items)} episodes are in {store.path} already")
         records = [store.records[it["key"]] for it in items if it["key"] in store.records]
-        ran = sum(1 for it in pending if it["key"] in store.records)
         return EvalRun(records, ran, store.path, time.perf_counter() - t0, n_workers,
                        {name: reason for name, reason in broken.values()})
 
@@ -387,17 +391,20 @@ def _run_ray(items: list[dict], skip: Skip, n: int, threads: int, timeout_s: flo
 
     actor_cls = ray.remote(num_cpus=1, max_restarts=0)(RayWorker)
 
-    def new_actor():
-        a = actor_cls.remote(imports, threads)
-        try:
-            ident = ray.get(a.ready.remote(), timeout=STARTUP_TIMEOUT_S)
+    def new_actors(k: int) -> list:
+        actors = [actor_cls.remote(imports, threads) for _ in range(k)]
+        try:  # they start in parallel
+            idents = ray.get([a.ready.remote() for a in actors], timeout=STARTUP_TIMEOUT_S)
         except Exception as e:  # noqa: BLE001 - any start failure aborts the run with its cause
-            ray.kill(a)
+            for a in actors:
+                ray.kill(a)
             raise ConfigError(f"a Ray evaluation worker could not start: {e}") from None
-        return a, ident
+        return list(zip(actors, idents))
 
-    actors = [new_actor() for _ in range(n)]
-    idle = list(actors)
+    def new_actor():
+        return new_actors(1)[0]
+
+    idle = new_actors(n)
     queue = deque(items)
     running: dict = {}  # ObjectRef -> (actor, ident, item, t0)
     try:
