@@ -175,8 +175,7 @@ def cmd_plan(ns: argparse.Namespace) -> int:
 def add_plan_command(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add ``hiwe plan`` to the ``hiwe`` command's subparsers."""
     p = subparsers.add_parser("plan", help="show the planner's prompt, answer and plan for one task and seed",
-                              formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-                              description=(__doc__ or "").split("\n\n")[0])
+                              description=(__doc__ or "").split("\n\n")[0])  # each flag's help has its default
     p.add_argument("--config", help="YAML file with the same options (flags override it)")
     add_arguments(p, PlanCommandConfig)
     p.set_defaults(func=cmd_plan)
