@@ -20,7 +20,7 @@ BOARD_XY = (-0.074, -0.101)
 BLOCK = (0.08, 0.04, 0.155)
 BLOCK_TILT_DEG = 5.0
 #: The slot: length (along x), width (across, y), and the height of its floor above the block's bottom.
-SLOT = (0.056, 0.005, 0.045)
+SLOT = (0.056, 0.012, 0.045)
 #: Knife parts in the knife frame (origin on its axis at the blade/handle junction, +z towards the handle's end):
 #: half sizes (x across the blade, y its thickness, z along the knife) and the centre's z, metres.
 BLADE_HALF, BLADE_Z = (0.015, 0.001, 0.06), -0.06
@@ -40,7 +40,7 @@ class PutKnife(Task):
         10 x 2.6 x 1.4 cm black handle; graspable) stands blade-down in the block's slot with its handle above
         the block. The robot must pull the knife out of the block and lay it down on the board. Our choices
         where the spec is silent: the block is tilted about its short horizontal axis, so the knife leans within
-        its blade's plane; the slot (5.6 x 0.5 cm, floor 4.5 cm above the block's bottom) is long enough for a
+        its blade's plane; the slot (5.6 x 1.2 cm, floor 4.5 cm above the block's bottom) is long enough for a
         straight vertical pull of the tilted blade; the knife's shape and mass split.
 
     **Randomizations**
