@@ -37,10 +37,11 @@ class SortMustard(Task):
 
     **Randomizations**
         The task root is drawn uniformly in x 0.29..0.32 m, y -0.03..0.03 m of the robot base frame with yaw
-        U(-10, 10) deg. The container sits at (0, +-0.15) and the bottle at (U(-0.05, 0.05), -+0.17) in the root
+        U(-10, 10) deg. The container sits at (0, +-0.15) and the bottle at (U(0, 0.07), -+0.17) in the root
         frame, the side drawn by the seed, the bottle's yaw U(-180, 180) deg. Our choices: both stay in the front
         camera's view (the container's far rim is then at most 0.51 m from the base; the table is visible up to
-        x ~ 0.54 m) and within reach, the bottle clear of the container.
+        x ~ 0.54 m) and within reach (the bottle at least 0.29 m in front of the base, where tilted top-down
+        grasps still reach it), the bottle clear of the container.
 
     **Success Conditions**
         The bottle's centre lies in the detector volume (32.5 x 32.5 cm around the container's centre in its
@@ -87,7 +88,7 @@ class SortMustard(Task):
         side = 1.0 if rng.uniform() < 0.5 else -1.0
         R = rot_about(_Z, yaw)
         self.place(world, "container", root + R @ np.array([0.0, side * 0.15, 0.0]), yaw)
-        bottle = root + R @ np.array([rng.uniform(-0.05, 0.05), -side * 0.17, 0.0005])
+        bottle = root + R @ np.array([rng.uniform(0.0, 0.07), -side * 0.17, 0.0005])
         self.place(world, "mustard bottle", bottle, rng.uniform(-np.pi, np.pi))
         self.settle(world)
 
