@@ -252,6 +252,7 @@ RULE_SKILLS.add("jenga_insert", "hiwe.planning.skills.jenga:JENGA_INSERT")
 RULE_SKILLS.add("umbrella", "hiwe.planning.skills.umbrella:TAKE_UMBRELLA")
 RULE_SKILLS.add("knife", "hiwe.planning.skills.knife:PUT_KNIFE")
 RULE_SKILLS.add("mustard", "hiwe.planning.skills.mustard:SORT_MUSTARD")
+RULE_SKILLS.add("cup", "hiwe.planning.skills.cup:PICKUP_CUP")
 RULE_SKILLS.add("bin_place", "hiwe.planning.skills.bin_place:BIN_PLACE")
 RULE_SKILLS.add("stack", "hiwe.planning.skills.stack:STACK")
 
