@@ -1,0 +1,28 @@
+"""End to end on the object tasks: the pipeline (pointer oracle, planner rules, HGM) on seeds 0..9 (slow tier).
+
+Minimum successes are BENCHMARKS.md's figures (section ``tasks_objects``) less one episode; Pickup_cup's are low
+because HGM's antipodal sampler rarely finds a grasp across the cup's thin wall.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from hiwe.env import TaskEnv
+from hiwe.pipeline import HiWEAgent
+
+MIN_OF_10 = {"play_jenga": 8, "insert_block": 9, "take_umbrella": 9, "put_knife": 9, "sort_mustard": 9,
+             "pickup_cup": 5}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", sorted(MIN_OF_10))
+def test_pipeline_on_the_object_tasks(task):
+    env = TaskEnv(task)
+    try:
+        results = [HiWEAgent().run_episode(env, seed)[0] for seed in range(10)]
+    finally:
+        env.close()
+    n = sum(r.success for r in results)
+    failures = [(r.seed, r.failed_stage, r.failure_reason[:120]) for r in results if not r.success]
+    assert n >= MIN_OF_10[task], f"{task}: {n}/10; failures: {failures}"
