@@ -59,8 +59,9 @@ class CollisionChecker:
         margin: penetration tolerance, metres: a contact is a collision when its signed distance is below
             ``-margin``. Negative values demand clearance (e.g. -0.01 keeps robot geoms 1 cm from everything
             but themselves; self-contacts are never tolerated beyond ``max(margin, 0)``).
-        ignore_movable: ignore every body under a free joint (except held objects): for linear contact moves
-            such as pushing, or a grasp approach's last centimetres.
+        ignore_movable: ignore every task body that can move: under a free joint, or under a hinge / slide /
+            ball joint of an articulated task object (a box lid, a lamp button), except held objects: for linear
+            contact moves such as pushing, pressing, swinging a lid, or a grasp approach's last centimetres.
         attach: held objects that move with the hand. ``"auto"``: when the gripper is closed, every free body
             touching both fingers in the snapshot. Otherwise entity names/ids (``()`` for none). A held object
             keeps its snapshot pose relative to the hand and is checked against everything like a robot link.
@@ -107,6 +108,7 @@ class CollisionChecker:
         ignored = _entity_ids(world, ignore_entities) - {1}
         self.ignored_entities = frozenset(ignored)
         movable_body = self._movable_bodies(m)
+        articulated_body = self._movable_bodies(m, any_joint=True)
         collides = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
         self._free_roots = self._free_root_bodies(m)
 
@@ -134,7 +136,7 @@ class CollisionChecker:
         is_attached = np.isin(geom_entity, list(attached)) if attached else np.zeros(m.ngeom, dtype=bool)
         drop = np.isin(geom_entity, list(ignored)) if ignored else np.zeros(m.ngeom, dtype=bool)
         if ignore_movable:
-            drop |= movable_body[m.geom_bodyid] & ~is_attached & ~is_robot
+            drop |= articulated_body[m.geom_bodyid] & ~is_attached & ~is_robot
         self._robotlike = is_robot | is_attached
         for g in range(m.ngeom):
             if not collides[g] or drop[g]:
@@ -190,11 +192,11 @@ class CollisionChecker:
         return {int(m.jnt_bodyid[j]): j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE}
 
     @staticmethod
-    def _movable_bodies(m: mujoco.MjModel) -> np.ndarray:
-        """(nbody,) True for bodies under (or at) a free joint."""
+    def _movable_bodies(m: mujoco.MjModel, any_joint: bool = False) -> np.ndarray:
+        """(nbody,) True for bodies under (or at) a free joint (``any_joint``: under any joint at all)."""
         mov = np.zeros(m.nbody, dtype=bool)
         for j in range(m.njnt):
-            if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            if any_joint or m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
                 mov[m.jnt_bodyid[j]] = True
         for b in range(1, m.nbody):  # parents come before children
             mov[b] |= mov[m.body_parentid[b]]
