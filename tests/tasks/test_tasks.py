@@ -29,9 +29,20 @@ def test_same_seed_same_state_different_seeds_differ(env):
     assert not np.allclose(s0, _object_state(env))
 
 
+def _instantiates(instruction, templates):
+    """True when ``instruction`` is one of ``templates`` with any ``{color}`` filled by an RLBench colour name."""
+    import re
+
+    from hiwe.tasks.colors import COLORS
+
+    colour = "(?:" + "|".join(COLORS) + ")"
+    return any(re.fullmatch(re.escape(t).replace(re.escape("{color}"), colour), instruction) for t in templates)
+
+
 def test_instructions_come_from_the_task(env):
     seen = {env.reset(s) for s in range(12)}
-    assert seen <= set(env.task.instructions) and len(seen) >= 2
+    assert all(_instantiates(i, env.task.instructions) for i in seen), seen
+    assert len(seen) >= 2
 
 
 def test_all_cameras_render_and_show_the_relevant_objects(env):

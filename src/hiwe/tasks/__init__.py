@@ -12,5 +12,10 @@ TASKS.add("take_umbrella", "hiwe.tasks.umbrella:TakeUmbrella")
 TASKS.add("put_knife", "hiwe.tasks.knife:PutKnife")
 TASKS.add("sort_mustard", "hiwe.tasks.mustard:SortMustard")
 TASKS.add("pickup_cup", "hiwe.tasks.cup:PickupCup")
+TASKS.add("close_box", "hiwe.tasks.boxes:CloseBox")
+TASKS.add("open_box", "hiwe.tasks.boxes:OpenBox")
+TASKS.add("open_jar", "hiwe.tasks.jar:OpenJar")
+TASKS.add("open_wine", "hiwe.tasks.wine:OpenWine")
+TASKS.add("lamp_on", "hiwe.tasks.lamp:LampOn")
 
 __all__ = ["TASKS"]
