@@ -247,6 +247,11 @@ class RuleSkill(Protocol):
 
 #: Extra skills of the rules planner (lazy "module:attribute" entries, the project's one registry mechanism).
 RULE_SKILLS = Registry("rules skill")
+RULE_SKILLS.add("close_box", "hiwe.planning.skills.boxes:CLOSE_BOX")
+RULE_SKILLS.add("open_box", "hiwe.planning.skills.boxes:OPEN_BOX")
+RULE_SKILLS.add("open_jar", "hiwe.planning.skills.jar:OPEN_JAR")
+RULE_SKILLS.add("open_wine", "hiwe.planning.skills.wine:OPEN_WINE")
+RULE_SKILLS.add("lamp_on", "hiwe.planning.skills.lamp:LAMP_ON")
 RULE_SKILLS.add("jenga_pull", "hiwe.planning.skills.jenga:JENGA_PULL")
 RULE_SKILLS.add("jenga_insert", "hiwe.planning.skills.jenga:JENGA_INSERT")
 RULE_SKILLS.add("umbrella", "hiwe.planning.skills.umbrella:TAKE_UMBRELLA")
