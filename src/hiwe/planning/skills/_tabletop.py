@@ -12,7 +12,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from hiwe.errors import PlanningError
-from hiwe.geometry.rotations import normalize, yaw_of
+from hiwe.planning.skills._lines import move_line
 from hiwe.types import SceneDescription, SceneObject
 
 
@@ -37,53 +37,17 @@ def find_object(scene: SceneDescription, nouns: Iterable[str], what: str) -> Sce
     raise PlanningError(f"rules planner: {[o.name for o in cands]} could each be the {what}")
 
 
-def yaw_for(approach: np.ndarray, closing: np.ndarray) -> float:
-    """The protocol's ``yaw`` (degrees) of a gripper approaching along ``approach`` whose fingers close along
-    ``closing`` (made orthogonal to the approach first)."""
-    z = normalize(approach)
-    c = np.asarray(closing, dtype=float)
-    x = normalize(c - (c @ z) * z)
-    return yaw_of(np.column_stack([x, np.cross(z, x), z]))
-
-
 def top_down_yaw_closing(closing: np.ndarray) -> float:
     """Top-down yaw (degrees, folded into [-90, 90)) whose fingers close along the horizontal ``closing``."""
     return float((np.rad2deg(np.arctan2(closing[0], closing[1])) + 90.0) % 180.0 - 90.0)
 
 
-def _n(x: float) -> str:
-    s = f"{float(x):.3f}"
-    return "0.000" if s == "-0.000" else s
-
-
-def move(
-    p: np.ndarray,
-    *,
-    approach: np.ndarray | str | None = None,
-    closing: np.ndarray | None = None,
-    yaw: float | None = None,
-    linear: bool = False,
-    grasp: str | None = None,
-    note: str = "",
-) -> str:
-    """One ``move`` line: TCP ``p`` (world, metres); ``approach`` a name or a vector; the yaw from ``closing``
-    (the finger-closing direction) or given in degrees; None for both keeps the current orientation."""
-    parts = ["move", _n(p[0]), _n(p[1]), _n(p[2])]
-    if approach is not None:
-        if isinstance(approach, str):
-            parts.append(f"approach={approach}")
-        else:
-            a = normalize(approach)
-            parts.append(f"approach=({a[0]:.4f},{a[1]:.4f},{a[2]:.4f})")
-            if closing is not None:
-                yaw = yaw_for(a, closing)
-        parts.append(f"yaw={0.0 if yaw is None else float(yaw):.1f}")
-    if linear:
-        parts.append("linear")
-    if grasp is not None:
-        parts.append(f'grasp="{grasp}"')
-    line = " ".join(parts)
-    return f"{line}   # {note}" if note else line
+def move(p: np.ndarray, **options) -> str:
+    """One ``move`` line with positions to the millimetre (3 decimals), as
+    :func:`hiwe.planning.skills._lines.move_line` writes it: TCP ``p`` in the world frame, metres; ``approach`` a
+    name or a vector; the yaw from ``closing`` (the finger-closing direction) or in degrees; None for both keeps
+    the current orientation."""
+    return move_line(p, decimals=3, **options)
 
 
 def rectangle_orientation(xy: np.ndarray, step_deg: float = 0.25) -> float:

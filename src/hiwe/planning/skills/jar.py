@@ -17,7 +17,7 @@ import numpy as np
 
 from hiwe.errors import PlanningError
 from hiwe.planning.rules import RulesPlanner, top_down_yaw
-from hiwe.planning.skills._articulated import move_line
+from hiwe.planning.skills._lines import move_line
 from hiwe.types import SceneDescription, SceneObject
 
 

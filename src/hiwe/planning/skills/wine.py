@@ -23,7 +23,7 @@ import numpy as np
 
 from hiwe.errors import PlanningError
 from hiwe.planning.rules import RulesPlanner
-from hiwe.planning.skills._articulated import move_line
+from hiwe.planning.skills._lines import move_line
 from hiwe.types import SceneDescription, SceneObject
 
 #: points keep this far inside an object's outline, m

@@ -1,6 +1,6 @@
-"""Helpers shared by the articulated-object skills (boxes, jar, wine bottle, lamp) and their tasks' reference plans.
+"""Writing plan-protocol ``move`` lines, shared by the rules skills and the tasks' reference plans.
 
-They only format plan-protocol lines and do vector geometry; they never read the simulator.
+Formatting and vector geometry only; nothing here reads the simulator.
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ def yaw_for(approach: np.ndarray, closing: np.ndarray) -> float:
     return yaw_of(np.column_stack([x, np.cross(z, x), z]))
 
 
-def _num(x: float) -> str:
-    s = f"{float(x):.4f}"
-    return "0.0000" if s == "-0.0000" else s
+def _num(x: float, decimals: int = 4) -> str:
+    s = f"{float(x):.{decimals}f}"
+    return s[1:] if s.startswith("-") and float(s) == 0.0 else s
 
 
 def move_line(
@@ -32,6 +32,7 @@ def move_line(
     linear: bool = False,
     grasp: str | None = None,
     note: str = "",
+    decimals: int = 4,
 ) -> str:
     """One ``move`` line of the plan protocol.
 
@@ -43,8 +44,9 @@ def move_line(
         linear: straight-line TCP motion.
         grasp: object name for a grasp waypoint.
         note: a comment.
+        decimals: decimals of the position (metres); vectors always get 4.
     """
-    parts = ["move", _num(p[0]), _num(p[1]), _num(p[2])]
+    parts = ["move", _num(p[0], decimals), _num(p[1], decimals), _num(p[2], decimals)]
     if approach is not None:
         if isinstance(approach, str):
             parts.append(f"approach={approach}")
