@@ -5,8 +5,9 @@
 Each measurement is a whole ``run_eval`` into a fresh store (worker start-up and environment builds included), local
 backend, default thread split (``threads_per_worker = cores // workers``). Runs alternate 1, 2, 1, 2, ... for
 ``--repeats`` rounds so that load from other processes falls on both; the CPU time that other processes used during
-each run is measured from /proc/stat and reported beside it. The two runs' outcomes are compared (they must match:
-results depend on seeds only).
+each run is measured from /proc/stat and reported beside it. A round in which other processes used more than 5% of
+the machine during either run is marked contended; the headline is the median speedup of the uncontended rounds.
+The runs' outcomes are compared (they must match: results depend on seeds only).
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).parent))
@@ -76,12 +79,19 @@ def main() -> int:
                   f"other processes' CPU during the run {m['others_cpu_s']:.1f} s", flush=True)
     one = [m for m in rows if m["workers"] == 1]
     two = [m for m in rows if m["workers"] == 2]
+    same = all(m["outcomes"] == one[0]["outcomes"] for m in rows)
+    cores = os.cpu_count() or 1
+    for m in rows:  # contended: other processes used more than 5% of the machine during the run
+        m["contended"] = m["others_cpu_s"] > 0.05 * m["wall_s"] * cores
+    rounds = [(o, t) for o, t in zip(one, two)]
+    clean = [t["eph"] / o["eph"] for o, t in rounds if not (o["contended"] or t["contended"])]
     eph1 = sum(m["episodes"] for m in one) / sum(m["wall_s"] for m in one) * 3600
     eph2 = sum(m["episodes"] for m in two) / sum(m["wall_s"] for m in two) * 3600
-    same = all(m["outcomes"] == one[0]["outcomes"] for m in rows)
-    speedup = eph2 / eph1
-    print(f"1 worker {eph1:.0f} episodes/h, 2 workers {eph2:.0f} episodes/h: {speedup:.2f}x (target >= 1.7x); "
-          f"outcomes identical across runs: {same}")
+    all_rounds = eph2 / eph1
+    headline = float(np.median(clean)) if clean else all_rounds
+    print(f"all rounds: 1 worker {eph1:.0f} episodes/h, 2 workers {eph2:.0f} episodes/h = {all_rounds:.2f}x; "
+          f"uncontended rounds: {len(clean)} of {len(rounds)}, speedups {[round(x, 2) for x in clean]}; "
+          f"headline {headline:.2f}x (target >= 1.7x); outcomes identical across runs: {same}")
     if a.write:
         cmd = (f"python benchmarks/bench_eval.py --tasks {a.tasks} --seeds {a.seeds} --episodes {a.episodes} "
                f"--repeats {a.repeats} --write BENCHMARKS.md")
@@ -95,18 +105,25 @@ def main() -> int:
             "(spawned worker processes), threads per worker = cores // workers; each run from a fresh store, worker "
             "start-up and environment builds included; runs alternate 1 and 2 workers.",
             "",
-            "| run | workers | wall s | episodes/h | median episode wall s | success | load1 before | "
+            "| round | workers | wall s | episodes/h | median episode wall s | success | load1 before | "
             "other processes' CPU s during the run |",
             "|---|---|---|---|---|---|---|---|",
         ]
         for i, m in enumerate(rows):
-            lines.append(f"| {i + 1} | {m['workers']} | {m['wall_s']:.1f} | {m['eph']:.0f} | "
+            lines.append(f"| {i // 2 + 1} | {m['workers']} | {m['wall_s']:.1f} | {m['eph']:.0f} | "
                          f"{m['episode_wall_median']:.2f} | {m['success']}/{m['episodes']} | {m['load1']:.2f} | "
-                         f"{m['others_cpu_s']:.1f} |")
+                         f"{m['others_cpu_s']:.1f}{' (contended)' if m['contended'] else ''} |")
+        if clean:
+            verdict = (f"**2 workers vs 1 on an otherwise idle machine: {headline:.2f}x** (median over the "
+                       f"{len(clean)} uncontended round(s), {', '.join(f'{x:.2f}x' for x in clean)}; target >= 1.7x). ")
+        else:
+            verdict = (f"**Every round was contended** (other processes > 5% of the machine): {headline:.2f}x over "
+                       "all rounds, which understates the idle-machine figure; rerun when the machine is idle. ")
         lines += [
             "",
-            f"**2 workers vs 1: {eph2:.0f} vs {eph1:.0f} episodes per hour = {speedup:.2f}x** (target >= 1.7x). "
-            f"Outcomes (per episode: outcome, failed stage, simulated time) identical in every run: {same}.",
+            verdict + f"All rounds together: {eph2:.0f} vs {eph1:.0f} episodes per hour = {all_rounds:.2f}x. A round "
+            "counts as contended when other processes used more than 5% of the machine's CPU during either of its "
+            f"runs. Outcomes (per episode: outcome, failed stage, simulated time) identical in every run: {same}.",
         ]
         write_section(a.write, "eval_throughput", "\n".join(lines))
         print(f"wrote section eval_throughput of {a.write}")
