@@ -51,7 +51,8 @@ def _list_presets() -> int:
         print(f"{name}: {preset.description}")
         print(f"    tasks: {', '.join(preset.tasks) if preset.tasks else 'all registered'}")
         for label, ov in preset.rows():
-            print(f"    - {label}" + (f"  ({', '.join(f'{k}={v}' for k, v in ov.items())})" if ov else ""))
+            shown = label or "HiWE: the run's options (labelled by pointer and planner)"
+            print(f"    - {shown}" + (f"  ({', '.join(f'{k}={v}' for k, v in ov.items())})" if ov else ""))
     return 0
 
 

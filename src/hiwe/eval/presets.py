@@ -34,7 +34,7 @@ from hiwe.eval.config import EvalConfig, config_hash
 from hiwe.pipeline import AgentConfig
 from hiwe.registry import Registry
 
-VariantSpec = tuple[str, dict]
+VariantSpec = tuple[str | None, dict]  # (row label, or None to label it from its configuration; overrides)
 
 
 @dataclass(frozen=True)
@@ -95,7 +95,7 @@ def _pointer_rows() -> tuple[VariantSpec, ...]:
 
 
 PRESETS = Registry("preset")
-PRESETS.add("main", Preset("main", "Table 1: zero-shot success on every task", (), (("HiWE", {}),)))
+PRESETS.add("main", Preset("main", "Table 1: zero-shot success on every task", (), ((None, {}),)))
 PRESETS.add("planner-ablation", Preset(
     "planner-ablation", "Table 3DLLM: what the planner needs (2D, one point, no obstacles)",
     ("take_umbrella", "put_block"),
@@ -142,8 +142,14 @@ def apply_overrides(base: AgentConfig, overrides: dict, *, what: str = "override
         raise ConfigError(f"{what}: {e}") from None
 
 
+#: How result tables name the offline defaults, so that no table passes them off as perception or an LLM.
+_PRIVILEGED_POINTERS = {"oracle": "oracle pointer (PRIVILEGED)"}
+_SCRIPTED_PLANNERS = {"rules": "rules planner (scripted)"}
+
+
 def _diff_label(agent: AgentConfig) -> str:
-    """``HiWE`` plus the options that differ from the defaults (``HiWE [hgm.use_rgb=False]``)."""
+    """``HiWE: <pointer> + <planner>`` plus the other options that differ from the defaults, e.g.
+    ``HiWE: oracle pointer (PRIVILEGED) + rules planner (scripted) [hgm.use_rgb=False]``."""
 
     def flat(d: dict, prefix: str = "") -> dict:
         out = {}
@@ -152,8 +158,12 @@ def _diff_label(agent: AgentConfig) -> str:
         return out
 
     now, default = flat(to_dict(agent)), flat(to_dict(AgentConfig()))
-    diffs = [f"{k}={v}" for k, v in now.items() if default.get(k) != v]
-    return "HiWE" + (f" [{', '.join(diffs)}]" if diffs else "")
+    named = ("pointer.backend", "planner.backend")
+    diffs = [f"{k}={v}" for k, v in now.items() if default.get(k) != v and k not in named]
+    p, b = agent.pointer.backend, agent.planner.backend
+    head = (f"HiWE: {_PRIVILEGED_POINTERS.get(p, f'{p} pointer')} + "
+            f"{_SCRIPTED_PLANNERS.get(b, f'{b} planner')}")
+    return head + (f" [{', '.join(diffs)}]" if diffs else "")
 
 
 def resolve_variants(cfg: EvalConfig) -> list[Variant]:
@@ -177,8 +187,10 @@ def resolve_variants(cfg: EvalConfig) -> list[Variant]:
             if missing:
                 raise ConfigError(f"preset {preset.name!r} has no variant(s) {missing}; its variants: {known}")
             rows = tuple(r for r in rows if r[0] in cfg.variants)
-        variants = [Variant(name, apply_overrides(base, ov, what=f"preset {preset.name!r} variant {name!r}"), ov,
-                            cfg.grasp_mode) for name, ov in rows]
+        variants = []
+        for name, ov in rows:
+            agent = apply_overrides(base, ov, what=f"preset {preset.name!r} variant {name!r}")
+            variants.append(Variant(name if name is not None else _diff_label(agent), agent, ov, cfg.grasp_mode))
     for v in variants:
         _check_backends(v)
     return variants
