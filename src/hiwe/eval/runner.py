@@ -131,6 +131,8 @@ def run_eval(cfg: EvalConfig, *, progress: bool = True, log: Callable[[str], Non
                 with closing(runner(pending, lambda it: it["config_hash"] in broken)) as stream:
                     for rec in stream:
                         if rec.get("failed_stage") == "config":
+                            if rec["config_hash"] in broken:
+                                continue  # another worker met the same error
                             broken[rec["config_hash"]] = (rec["variant"], rec["failure_reason"])
                             msg = (f"hiwe eval: variant {rec['variant']!r} cannot run: {rec['failure_reason']}; "
                                    "its episodes are skipped")
