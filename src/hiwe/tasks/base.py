@@ -140,6 +140,15 @@ class Task:
         return world.data.xpos[bid].copy(), world.data.xmat[bid].reshape(3, 3).copy()
 
     @staticmethod
+    def is_held(world: World, entity: str) -> bool:
+        """True when the robot holds ``entity``: welded to the hand (attach mode) or touched by a robot geom."""
+        if world.attached == entity:
+            return True
+        eid, d = int(world.entity_ids[entity]), world.data
+        return any({int(world.geom_entity[c.geom1]), int(world.geom_entity[c.geom2])} == {1, eid}
+                   for c in d.contact[: d.ncon])
+
+    @staticmethod
     def settle(world: World, steps: int = 200) -> None:
         """Let the placed objects settle (arm held at its set-point)."""
         mujoco.mj_forward(world.model, world.data)

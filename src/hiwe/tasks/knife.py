@@ -158,17 +158,6 @@ class PutKnife(Task):
             f"move {lay[0]:.4f} {lay[1]:.4f} {lay_z + 0.10:.4f} linear",
         ])
 
-    def _held(self, world: World) -> bool:
-        if world.attached == "knife":
-            return True
-        d = world.data
-        ke = world.entity_ids["knife"]
-        for c in d.contact[: d.ncon]:
-            e1, e2 = world.geom_entity[c.geom1], world.geom_entity[c.geom2]
-            if {int(e1), int(e2)} == {1, int(ke)}:
-                return True
-        return False
-
     def evaluate(self, world: World) -> dict:
         p, R = self.pose_of(world, "knife")
         centre = p + R @ np.array([0.0, 0.0, (KNIFE_TOP + KNIFE_TIP) / 2])
@@ -176,7 +165,7 @@ class PutKnife(Task):
         over = footprint_contains(b, Rb, (FOOTPRINT[0] / 2, FOOTPRINT[1] / 2), centre)
         height = float(centre[2] - BOARD[2])
         low = height <= self.MAX_HEIGHT
-        held = self._held(world)
+        held = self.is_held(world, "knife")
         ok = over and low and not held
         reasons = []
         if not over:

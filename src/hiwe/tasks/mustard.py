@@ -115,14 +115,6 @@ class SortMustard(Task):
             f"move {t[0]:.4f} {t[1]:.4f} {release + 0.10:.4f} linear",
         ])
 
-    def _held(self, world: World) -> bool:
-        if world.attached == "mustard bottle":
-            return True
-        d = world.data
-        be = int(world.entity_ids["mustard bottle"])
-        return any({int(world.geom_entity[c.geom1]), int(world.geom_entity[c.geom2])} == {1, be}
-                   for c in d.contact[: d.ncon])
-
     def evaluate(self, world: World) -> dict:
         p, R = self.pose_of(world, "mustard bottle")
         centre = p + R @ np.array([0.0, 0.0, BOTTLE[2] / 2])
@@ -130,7 +122,7 @@ class SortMustard(Task):
         inside = footprint_contains(t, Rt, (DETECTOR[0] / 2, DETECTOR[1] / 2), centre)
         h = float(centre[2] - t[2] - FLOOR[2])
         low = 0.0 <= h <= DETECTOR[2]
-        held = self._held(world)
+        held = self.is_held(world, "mustard bottle")
         ok = inside and low and not held
         reasons = []
         if not inside:

@@ -93,22 +93,13 @@ class PutBlock(Task):
             f"move {t[0]:.4f} {t[1]:.4f} {release_z + 0.08:.4f} linear",
         ])
 
-    def _held(self, world: World) -> bool:
-        d, m = world.data, world.model
-        bid = m.body("obj/block/0").id
-        for c in d.contact[: d.ncon]:
-            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
-            if bid in (b1, b2) and (world.geom_entity[c.geom1] == 1 or world.geom_entity[c.geom2] == 1):
-                return True
-        return False
-
     def evaluate(self, world: World) -> dict:
         p, _ = self.pose_of(world, "block")
         t, Rt = self.pose_of(world, "target")
         over = footprint_contains(t, Rt, (self.TARGET / 2, self.TARGET / 2), p)
         bottom = p[2] - self.BLOCK / 2
         resting = bottom < 0.01
-        held = self._held(world)
+        held = self.is_held(world, "block")
         ok = over and resting and not held
         reasons = []
         if not over:
@@ -149,7 +140,7 @@ class PushBlock(PutBlock):
         covers = footprint_contains(p, Rb, (self.BLOCK / 2, self.BLOCK / 2), t, margin=0.005)
         bottom = p[2] - self.BLOCK / 2
         resting = bottom < 0.01
-        held = self._held(world)
+        held = self.is_held(world, "block")
         ok = covers and resting and not held
         reasons = []
         if not covers:
