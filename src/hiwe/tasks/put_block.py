@@ -93,23 +93,27 @@ class PutBlock(Task):
             f"move {t[0]:.4f} {t[1]:.4f} {release_z + 0.08:.4f} linear",
         ])
 
-    def evaluate(self, world: World) -> dict:
-        p, _ = self.pose_of(world, "block")
-        t, Rt = self.pose_of(world, "target")
+    def _on_target(self, p: np.ndarray, Rb: np.ndarray, t: np.ndarray, Rt: np.ndarray) -> tuple[bool, str]:
+        """(the block, at ``p`` with rotation ``Rb``, is on the target at ``t`` / ``Rt``; the reason if not)."""
         over = footprint_contains(t, Rt, (self.TARGET / 2, self.TARGET / 2), p)
+        return over, f"block centre {np.linalg.norm(p[:2] - t[:2]) * 100:.1f} cm from the target, not over it"
+
+    def evaluate(self, world: World) -> dict:
+        p, Rb = self.pose_of(world, "block")
+        t, Rt = self.pose_of(world, "target")
+        on_target, why = self._on_target(p, Rb, t, Rt)
         bottom = p[2] - self.BLOCK / 2
         resting = bottom < 0.01
         held = self.is_held(world, "block")
-        ok = over and resting and not held
+        ok = on_target and resting and not held
         reasons = []
-        if not over:
-            reasons.append(f"block centre {np.linalg.norm(p[:2] - t[:2]) * 100:.1f} cm from the target, not over it")
+        if not on_target:
+            reasons.append(why)
         if not resting:
             reasons.append(f"block bottom {bottom * 100:.1f} cm above the table")
         if held:
             reasons.append("block still held")
         return {"success": bool(ok), "distance_m": float(np.linalg.norm(p[:2] - t[:2])), "reason": "; ".join(reasons)}
-
 
 class PushBlock(PutBlock):
     """Slide the block onto the target (RLBench's stock ``slide_block_to_target``).
@@ -134,19 +138,6 @@ class PushBlock(PutBlock):
     GRASPABLE = False  # as in RLBench: never welded in attach mode (friction grasps still work)
     TARGET = 0.10
 
-    def evaluate(self, world: World) -> dict:
-        p, Rb = self.pose_of(world, "block")
-        t, _ = self.pose_of(world, "target")
+    def _on_target(self, p: np.ndarray, Rb: np.ndarray, t: np.ndarray, Rt: np.ndarray) -> tuple[bool, str]:
         covers = footprint_contains(p, Rb, (self.BLOCK / 2, self.BLOCK / 2), t, margin=0.005)
-        bottom = p[2] - self.BLOCK / 2
-        resting = bottom < 0.01
-        held = self.is_held(world, "block")
-        ok = covers and resting and not held
-        reasons = []
-        if not covers:
-            reasons.append(f"block does not cover the target centre ({np.linalg.norm(p[:2] - t[:2]) * 100:.1f} cm off)")
-        if not resting:
-            reasons.append(f"block bottom {bottom * 100:.1f} cm above the table")
-        if held:
-            reasons.append("block still held")
-        return {"success": bool(ok), "distance_m": float(np.linalg.norm(p[:2] - t[:2])), "reason": "; ".join(reasons)}
+        return covers, f"block does not cover the target centre ({np.linalg.norm(p[:2] - t[:2]) * 100:.1f} cm off)"
