@@ -82,9 +82,8 @@ def cmd_run(ns: argparse.Namespace) -> int:
         env.close()
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
-    if "pointed" in art:
-        obs = art["observation"]
-        draw_points(obs.cameras[art["pointed"].camera], art["pointed"]).save(out / "points.png")
+    if art.pointed is not None:
+        draw_points(art.observation.cameras[art.pointed.camera], art.pointed).save(out / "points.png")
         paths["points_picture"] = str(out / "points.png")
     if rec is not None and rec.frames:
         paths["video"] = str(rec.save(out / "episode.mp4"))
@@ -96,10 +95,10 @@ def cmd_run(ns: argparse.Namespace) -> int:
     }
     (out / "result.json").write_text(json.dumps(record, indent=2, default=float))
     print(f"instruction: {result.instruction}")
-    if "pointed" in art:
-        print(f"points ({art['pointed'].camera}): {art['pointed'].raw_text}")
-    if "plan" in art:
-        print("plan:\n  " + art["plan"].raw_text.strip().replace("\n", "\n  "))
+    if art.pointed is not None:
+        print(f"points ({art.pointed.camera}): {art.pointed.raw_text}")
+    if art.plan is not None:
+        print("plan:\n  " + art.plan.raw_text.strip().replace("\n", "\n  "))
     print(timing_table(result.timings_s, result.sim_time_s))
     if result.success:
         print("outcome: SUCCESS")

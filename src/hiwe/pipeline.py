@@ -11,26 +11,26 @@ import inspect
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from hiwe.env import TaskEnv
-from hiwe.errors import HiWEError, ObservationError, PlanValidationError, PointingError
+from hiwe.errors import HiWEError, ObservationError, PointingError
+from hiwe.geometry.cloud import fuse_frames
+from hiwe.geometry.image_view import image_scene
 from hiwe.geometry.lifting import lift_scene
-from hiwe.geometry.rotations import yaw_of
 from hiwe.grasping.hgm import HGM, HGMConfig
+from hiwe.grasping.refine import grasp_steps, refine_plan
 from hiwe.motion.plan_executor import MotionConfig
 from hiwe.perception import POINTERS
-from hiwe.planning.image2d import image_view
 from hiwe.types import (
+    EpisodeArtefacts,
     EpisodeResult,
     ObjectPoints2D,
     Observation,
     Plan,
-    SceneDescription,
     Stage,
-    Waypoint,
     Workspace,
 )
 
@@ -137,14 +137,6 @@ class _Timer:
             self.t[key] = self.t.get(key, 0.0) + time.perf_counter() - t0
 
 
-def _object_colors(obs: Observation, pointed: ObjectPoints2D, name: str) -> np.ndarray | None:
-    frame = obs.cameras[pointed.camera]
-    uv = np.rint(pointed.points[name]).astype(int)
-    h, w = frame.depth.shape
-    ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-    return frame.rgb[uv[ok, 1], uv[ok, 0]] if ok.any() else None
-
-
 class HiWEAgent:
     """Runs HiWE episodes in a :class:`~hiwe.env.TaskEnv`.
 
@@ -177,7 +169,8 @@ class HiWEAgent:
             self._pointer = POINTERS.make(cfg.backend, **opts)
         return self._pointer
 
-    def _point_views(self, pointer, obs: Observation, instruction: str, art: dict) -> list[ObjectPoints2D]:
+    def _point_views(self, pointer, obs: Observation, instruction: str,
+                     art: EpisodeArtefacts) -> list[ObjectPoints2D]:
         """Point on every configured camera; a view that fails is recorded, all failing raises the first error."""
         answers, failures = [], {}
         first_error: PointingError | None = None
@@ -190,7 +183,7 @@ class HiWEAgent:
                 failures[cam] = f"{type(e).__name__}: {e}"
                 first_error = first_error or e
         if failures:
-            art["pointing_failures"] = failures
+            art.pointing_failures = failures
         if not answers:
             raise first_error
         return answers
@@ -204,7 +197,7 @@ class HiWEAgent:
         instruction: str | None = None,
         on_frame: Callable[[np.ndarray], None] | None = None,
         frame_every: int = 25,
-    ) -> tuple[EpisodeResult, dict]:
+    ) -> tuple[EpisodeResult, EpisodeArtefacts]:
         """Reset ``env`` with ``seed`` and run one episode.
 
         Args:
@@ -214,13 +207,13 @@ class HiWEAgent:
             on_frame: receives a front-camera RGB frame every ``frame_every`` physics steps (video).
 
         Returns:
-            (result, artefacts): artefacts hold the observation, pointer answer, scene and plan (may be partial).
+            (result, artefacts): what each stage reached produced (the fields of stages not reached stay None).
         """
         sampled = env.reset(seed)
         instruction = instruction or sampled
         rng = np.random.default_rng(seed)
         timer = _Timer()
-        art: dict = {}
+        art = EpisodeArtefacts()
         failed_stage, reason = None, ""
         sim_t0 = env.world.data.time
         world = env.world
@@ -232,26 +225,26 @@ class HiWEAgent:
         try:
             with timer(Stage.OBSERVE.value):
                 obs = world.observe(instruction)
-            art["observation"] = obs
+            art.observation = obs
             if on_frame is not None:
                 on_frame(obs.cameras["front"].rgb if "front" in obs.cameras else world.render_rgb("front"))
             with timer(Stage.POINT.value):
                 pointer = self._make_pointer(env)
                 views = self._point_views(pointer, obs, instruction, art)
-            pointed = views[0]  # the first camera's answer: pictures, HGM's colours
-            art["pointed"] = pointed
-            art["pointed_views"] = views
+            pointed = views[0]  # the first camera's answer: pictures, the colours lifted for HGM, the image view
+            art.pointed, art.pointed_views = pointed, views
             with timer(Stage.LIFT.value):
                 scene = lift_scene(obs, views, Workspace(), obstacles=self.config.planner.obstacles)
-                scene = replace(scene, view=image_view(obs.cameras[pointed.camera], pointed))  # for 2d planners
-            art["scene"] = scene
+                if self.planner.reads_image:  # the planner declares that it reads the pointed image
+                    scene = image_scene(scene, obs.cameras[pointed.camera], pointed)
+            art.scene = scene
             with timer(Stage.PLAN.value):
                 plan = self.planner.plan(scene, rng=rng)
-            art["plan"] = plan
+            art.plan = plan
             with timer(Stage.GRASP.value):
-                plan, grasps = self._resolve_grasps(plan, scene, obs, pointed, rng)
-            art["grasps"] = grasps
-            art["executed_plan"] = plan
+                cloud = fuse_frames(obs.cameras.values()) if grasp_steps(plan) else None
+                plan, grasps = refine_plan(plan, scene, cloud, self.hgm, rng)
+            art.grasps, art.executed_plan = grasps, plan
             self._execute(plan, env, rng, timer, frame_cb, frame_every, art)
         except HiWEError as e:
             failed_stage = e.stage.value if e.stage is not None else "config"
@@ -263,23 +256,23 @@ class HiWEAgent:
             reason = f"task check failed: {ev.get('reason', '')}"
         info = {k: v for k, v in ev.items() if k != "success"}
         info["grasp_mode"] = env.world.config.grasp_mode
-        if "pointed" in art:
-            info["pointer_answer"] = art["pointed"].raw_text
-        if len(art.get("pointed_views", ())) > 1:
-            info["pointer_answers"] = {v.camera: v.raw_text for v in art["pointed_views"]}
-        if "pointing_failures" in art:
-            info["pointing_failures"] = art["pointing_failures"]
-        if "plan" in art:
-            info["plan_text"] = art["plan"].raw_text
-        if "grasps" in art:
+        if art.pointed is not None:
+            info["pointer_answer"] = art.pointed.raw_text
+        if len(art.pointed_views or ()) > 1:
+            info["pointer_answers"] = {v.camera: v.raw_text for v in art.pointed_views}
+        if art.pointing_failures is not None:
+            info["pointing_failures"] = art.pointing_failures
+        if art.plan is not None:
+            info["plan_text"] = art.plan.raw_text
+        if art.grasps is not None:
             info["grasps"] = [
                 {"object": g.object_name, "position": g.pose[:3, 3].round(4).tolist(),
                  "approach": g.pose[:3, 2].round(3).tolist(), "width": round(g.width, 4),
                  "candidates": g.n_candidates, "collision_free": g.n_collision_free}
-                for g in art["grasps"]
+                for g in art.grasps
             ]
-        if "segments" in art:
-            info["segments"] = art["segments"]
+        if art.segments is not None:
+            info["segments"] = art.segments
         result = EpisodeResult(
             task=env.task.name, seed=int(seed), instruction=instruction, success=success,
             failed_stage=failed_stage, failure_reason=reason, timings_s=timer.t,
@@ -287,42 +280,11 @@ class HiWEAgent:
         )
         return result, art
 
-    # --- HGM ----------------------------------------------------------------------------------------------
-    def _resolve_grasps(self, plan: Plan, scene: SceneDescription, obs: Observation, pointed: ObjectPoints2D,
-                        rng: np.random.Generator):
-        """Replace each ``grasp=<object>`` waypoint (and its pre-grasp) by HGM's grasp pose."""
-        from hiwe.geometry.cloud import fuse_frames
-
-        steps = list(plan.steps)
-        grasp_idx = [i for i, s in enumerate(steps) if isinstance(s, Waypoint) and s.grasp]
-        if not grasp_idx:
-            return plan, []
-        cloud = fuse_frames(obs.cameras.values())
-        grasps = []
-        for i in grasp_idx:
-            wp: Waypoint = steps[i]
-            obj = scene.object(wp.grasp) if any(o.name == wp.grasp for o in scene.objects) else None
-            if obj is None and self.config.hgm.use_points:
-                raise PlanValidationError(f"step {i + 1} grasps {wp.grasp!r}, which is not in the scene")
-            colors = _object_colors(obs, pointed, wp.grasp) if wp.grasp in pointed.points else None
-            g = self.hgm.grasp(obj, cloud, object_colors=colors, preferred_approach=wp.approach, rng=rng)
-            grasps.append(g)
-            R, p = g.pose[:3, :3], g.pose[:3, 3]
-            steps[i] = replace(wp, position=p.copy(), approach=R[:, 2].copy(), yaw_deg=yaw_of(R))
-            for j in range(i - 1, -1, -1):  # the pre-grasp: the last waypoint before the grasp
-                prev = steps[j]
-                if isinstance(prev, Waypoint):
-                    d = float(np.clip(np.linalg.norm(prev.position - wp.position), 0.05, 0.20))
-                    pre = p - R[:, 2] * d
-                    if scene.workspace.contains(pre):
-                        steps[j] = replace(prev, position=pre, approach=R[:, 2].copy(), yaw_deg=yaw_of(R))
-                    break
-        return Plan(tuple(steps), plan.raw_text), grasps
-
     # --- motion -------------------------------------------------------------------------------------------
-    def _execute(self, plan: Plan, env: TaskEnv, rng, timer: _Timer, frame_cb, frame_every: int, art: dict) -> None:
+    def _execute(self, plan: Plan, env: TaskEnv, rng, timer: _Timer, frame_cb, frame_every: int,
+                 art: EpisodeArtefacts) -> None:
         from hiwe.motion.plan_executor import execute_plan
 
-        art["segments"] = []
+        art.segments = []
         execute_plan(env.world, plan, self.config.motion, rng=rng, timer=timer, on_step=frame_cb,
-                     frame_every=frame_every, segments=art["segments"])
+                     frame_every=frame_every, segments=art.segments)

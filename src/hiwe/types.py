@@ -131,12 +131,18 @@ class SceneObject:
         points: (N, 3) world-frame points, metres (N >= 1).
         center: (3,) centre of the points' axis-aligned bounding box, metres.
         extent: (3,) size of that bounding box (max - min), metres.
+        colors: (M, 3) uint8 RGB under the object's pointed pixels in the first pointed camera's image (each pixel
+            rounded to the nearest; those outside the image left out; the pointer's order), or None when that
+            camera's answer has none. M need not equal N: a point without depth keeps its colour, and the points
+            of other cameras have none. HGM's colour reference.
     """
 
     name: str
     points: np.ndarray
     center: np.ndarray
     extent: np.ndarray
+    colors: np.ndarray | None = None
+
 
 
 @dataclass(frozen=True)
@@ -188,8 +194,6 @@ class SceneDescription:
         workspace: the end-effector workspace box.
         gripper_open: current gripper state.
         tcp_position: (3,) current tool-centre-point position, metres.
-        view: the pointed camera's image, K, T and depth with the pointer's 2D points (the pipeline attaches it),
-            or None. Only image-coordinate planners (the ``2d`` ablation) read it.
     """
 
     instruction: str
@@ -198,7 +202,6 @@ class SceneDescription:
     workspace: Workspace
     gripper_open: bool
     tcp_position: np.ndarray
-    view: ImageView | None = None
 
     def object(self, name: str) -> SceneObject:
         """The object called ``name``; KeyError listing the known names otherwise."""
@@ -206,6 +209,21 @@ class SceneDescription:
             if o.name == name:
                 return o
         raise KeyError(f"no object {name!r} in the scene; known: {[o.name for o in self.objects]}")
+
+
+@dataclass(frozen=True)
+class ImageScene(SceneDescription):
+    """A scene description together with the pointed image it was lifted from, for planners that declare they
+    read it (``Planner.reads_image``: the ``2d`` planner ablation, :mod:`hiwe.planning.image2d`, and the rules
+    planner's skills that correct for where the camera saw the points from). Built by
+    :func:`hiwe.geometry.image_view.image_scene`; every other planner gets the plain :class:`SceneDescription`.
+
+    Attributes:
+        view: the first pointed camera's K, T_world_camera and depth with that camera's 2D points (the other
+            attributes are those of :class:`SceneDescription`).
+    """
+
+    view: ImageView
 
 
 class GripperCommand(str, Enum):
@@ -335,3 +353,33 @@ class EpisodeResult:
     sim_time_s: float = 0.0
     config: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+
+
+@dataclass
+class EpisodeArtefacts:
+    """What one episode produced, stage by stage; a field stays None when its stage was not reached.
+
+    The agent fills it as the episode proceeds (so it is not frozen); after ``run_episode`` returns it is a
+    record, read by the artefact writers.
+
+    Attributes:
+        observation: the observation the pointer saw.
+        pointed: the first pointed camera's answer (pictures; the view of the ``2d`` planner ablation).
+        pointed_views: every pointed camera's answer, in the configured order.
+        pointing_failures: camera -> ``"ErrorType: message"`` for the views whose pointing failed.
+        scene: the lifted scene the planner read (an :class:`ImageScene` when the planner reads the image).
+        plan: the planner's plan, before HGM refined its grasps.
+        grasps: HGM's grasps, one per ``grasp=`` waypoint, in plan order.
+        executed_plan: the plan executed (grasp waypoints and their pre-grasps replaced by HGM's poses).
+        segments: per-segment motion records (dicts of timings and errors), in execution order.
+    """
+
+    observation: Observation | None = None
+    pointed: ObjectPoints2D | None = None
+    pointed_views: list[ObjectPoints2D] | None = None
+    pointing_failures: dict[str, str] | None = None
+    scene: SceneDescription | None = None
+    plan: Plan | None = None
+    grasps: list[Grasp] | None = None
+    executed_plan: Plan | None = None
+    segments: list[dict] | None = None

@@ -5,7 +5,7 @@ import pytest
 
 from hiwe.errors import LiftingError
 from hiwe.geometry.camera import deproject, project
-from hiwe.geometry.lifting import depth_at, lift_scene
+from hiwe.geometry.lifting import colors_at, depth_at, lift_scene
 from hiwe.geometry.rotations import gripper_rotation, mat_to_quat, quat_to_mat, rot_about, yaw_of
 from hiwe.types import CameraFrame, ObjectPoints2D, Observation
 
@@ -91,3 +91,25 @@ def test_malformed_camera_frames_raise_observation_errors():
         CameraFrame("front", np.zeros((4, 4, 3), np.uint8), good.astype(np.float64), K, np.eye(4))
     with pytest.raises(ObservationError, match="4x4"):
         CameraFrame("front", np.zeros((4, 4, 3), np.uint8), good, K, np.eye(3))
+
+
+def test_lifted_colours_are_the_rgb_under_the_rounded_pointer_pixels_of_the_first_view():
+    T = _look_at(np.array([1.37, 0.0, 0.83]), np.array([0.35, 0.0, 0.0]))
+    plane = _plane_frame(T, K)
+    rgb = np.random.default_rng(3).integers(0, 256, size=(256, 256, 3), dtype=np.uint8)
+    depth = np.array(plane.depth)
+    depth[100:110, 100:110] = np.nan
+    front = CameraFrame("front", rgb, depth, K, T)
+    side = CameraFrame("side", 255 - rgb, plane.depth, K, T)
+    obs = Observation({"front": front, "side": side}, "x", True, np.zeros(3), np.zeros(7))
+    # 104.4 rounds down, 70.6 up; (104, 104) has no depth but keeps its colour; (300, 20) is outside the image.
+    uv = np.array([[60.0, 200.0], [70.6, 210.4], [104.0, 104.0], [300.0, 20.0]])
+    views = [ObjectPoints2D("front", {"a": uv}), ObjectPoints2D("side", {"a": uv[:2], "b": uv[:2]})]
+    scene = lift_scene(obs, views)
+    a, b = scene.object("a"), scene.object("b")
+    assert len(a.points) == 4  # 2 of 4 from the front view (one without depth, one outside), 2 from the side
+    want = rgb[[200, 210, 104], [60, 71, 104]]
+    assert a.colors.dtype == np.uint8 and a.colors.shape == (3, 3)
+    np.testing.assert_array_equal(a.colors, want)  # the first view's pixels only, in the pointer's order
+    assert b.colors is None  # not pointed on the first view
+    assert colors_at(front, uv[3:]) is None  # every pixel outside the image: no colours

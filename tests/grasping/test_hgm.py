@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -185,8 +187,13 @@ def test_without_rgb_the_crop_takes_in_a_touching_neighbour(scenes):
     assert widest_pair(rgb.target) < 0.06 and (rgb.candidates.widths < 0.055).all()
     assert widest_pair(geo.target) > 0.065
     # Explicit image colours work as well as the cloud's own.
-    red = HGM(HGMConfig()).solve(obj, cloud, object_colors=np.array([[200, 10, 10], [150, 0, 0]], dtype=np.uint8))
+    image_red = np.array([[200, 10, 10], [150, 0, 0]], dtype=np.uint8)
+    red = HGM(HGMConfig()).solve(obj, cloud, object_colors=image_red)
     assert not green(red.target).any()
+    # The colours lifted with the object are the default reference, as if they were passed.
+    lifted = HGM(HGMConfig()).solve(replace(obj, colors=image_red), cloud)
+    np.testing.assert_array_equal(lifted.target.points, red.target.points)
+    np.testing.assert_array_equal(lifted.grasp.pose, red.grasp.pose)
 
 
 def test_random_selection_differs_from_nearest_and_stays_collision_free(scenes):

@@ -10,12 +10,13 @@ from llm_server import ok, to_pixels
 
 from hiwe.errors import OutOfWorkspaceError, PlanningError, PlanValidationError
 from hiwe.geometry.camera import deproject, project
+from hiwe.geometry.image_view import with_view
 from hiwe.planning.base import make_planner
 from hiwe.planning.image2d import describe_scene_2d, lift_pixel, parse_and_lift, system_prompt_2d
 from hiwe.planning.llm import ablate_scene
 from hiwe.planning.prompt import build_messages
 from hiwe.planning.protocol import parse_plan
-from hiwe.types import ImageView, Waypoint
+from hiwe.types import ImageScene, ImageView, Waypoint
 
 pytest.importorskip("openai")
 
@@ -77,7 +78,18 @@ def scene_2d(block_scene):
     depth = _depth()
     depth[:4, :] = np.nan  # a band with no depth (sky): pixels there cannot be lifted
     pts = {o.name: project(np.asarray(o.points), K, T)[0] for o in block_scene.objects}
-    return replace(block_scene, view=ImageView(camera="front", K=K, T_world_camera=T, depth=depth, points=pts))
+    return with_view(block_scene, ImageView(camera="front", K=K, T_world_camera=T, depth=depth, points=pts))
+
+
+def test_only_the_2d_ablation_declares_that_it_reads_the_image(chat_server):
+    assert planner(chat_server, ablation="2d").reads_image
+    assert not any(planner(chat_server, ablation=a).reads_image for a in ("none", "one_point", "no_obstacles"))
+
+
+def test_an_image_scene_is_the_scene_plus_its_view(block_scene, scene_2d):
+    assert isinstance(scene_2d, ImageScene) and scene_2d.view.camera == "front"
+    assert scene_2d.objects is block_scene.objects and scene_2d.instruction == block_scene.instruction
+    assert build_messages(scene_2d) == build_messages(block_scene)  # the 3D prompt ignores the view
 
 
 def test_2d_prompt_has_pixels_not_3d_points(chat_server, scene_2d, good_plan):
@@ -130,8 +142,11 @@ def test_2d_error_is_fed_back_then_corrected(chat_server, scene_2d, good_plan):
 
 
 def test_2d_needs_the_view(block_scene):
-    with pytest.raises(PlanningError, match="SceneDescription.view"):
+    assert not isinstance(block_scene, ImageScene)
+    with pytest.raises(PlanningError):
         describe_scene_2d(block_scene)
+    with pytest.raises(PlanningError):
+        parse_and_lift("move 128 200 0.1", block_scene)
     from hiwe.errors import ConfigError
 
     with pytest.raises(ConfigError, match="text protocol"):

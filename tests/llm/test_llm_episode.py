@@ -10,6 +10,7 @@ from hiwe.env import TaskEnv
 from hiwe.pipeline import AgentConfig, HiWEAgent, PlannerConfig
 from hiwe.planning.base import Planner
 from hiwe.planning.prompt import build_messages
+from hiwe.types import ImageScene
 
 pytest.importorskip("openai")
 
@@ -18,7 +19,7 @@ class _Recorder(Planner):
     """Wraps a planner; keeps the scene it saw and the plan it made."""
 
     def __init__(self, inner: Planner) -> None:
-        self.inner, self.name = inner, inner.name
+        self.inner, self.name, self.reads_image = inner, inner.name, inner.reads_image
         self.scenes, self.plans = [], []
 
     def plan(self, scene, *, rng=None):
@@ -63,7 +64,7 @@ def test_pick_and_lift_with_the_plan_served_over_http(env, chat_server, llm_env)
     assert res.failed_stage is None and len(chat_server.requests) == 1
     assert same_scene == [True]  # the request held exactly the scene the pipeline lifted for this seed
     assert res.info["plan_text"] == answer
-    assert [type(s) for s in art["plan"].steps] == [type(s) for s in rec.plans[0].steps]
+    assert [type(s) for s in art.plan.steps] == [type(s) for s in rec.plans[0].steps]
     assert all(seg.get("tcp_error_m", 0.0) < 0.02 for seg in res.info["segments"])
 
     # the same episode again: the answer comes from the cache, no request
@@ -76,13 +77,13 @@ def test_2d_ablation_episode_plans_in_pixels_and_lifts(env, chat_server):
     rec = rules.planner = _Recorder(rules.planner)
     rules.run_episode(env, 0)
     scene = rec.scenes[0]
-    assert scene.view is not None and scene.view.camera == "front"  # the agent attaches the pointed view
+    assert isinstance(scene, ImageScene) and scene.view.camera == "front"  # the rules planner reads the image
     plan_text = "\n".join(ln.split("#")[0].rstrip() for ln in rec.plans[0].raw_text.splitlines())
     chat_server.default = lambda body: ok("PLAN:\n" + to_pixels(plan_text, scene))
     res, art = openai_agent(chat_server, ablation="2d", cache=False).run_episode(env, 0)
     assert res.success, (res.failed_stage, res.failure_reason)
     assert "pixels (" in chat_server.bodies[0]["messages"][1]["content"]
-    for a, b in zip(art["plan"].waypoints, rec.plans[0].waypoints):  # lifted back to within a few millimetres
+    for a, b in zip(art.plan.waypoints, rec.plans[0].waypoints):  # lifted back to within a few millimetres
         np.testing.assert_allclose(a.position, b.position, atol=0.01)
 
 
@@ -94,7 +95,7 @@ def test_a_plan_rejected_every_time_ends_the_episode_at_the_plan_stage_unexecute
     res, art = agent.run_episode(env, 0)
     assert not res.success and res.failed_stage == "plan"
     assert "OutOfWorkspaceError" in res.failure_reason and "3 attempts" in res.failure_reason
-    assert "plan" not in art and "segments" not in res.info  # nothing executed
+    assert art.plan is None and "segments" not in res.info  # nothing executed
     np.testing.assert_allclose(env.world.q, q0, atol=1e-3)
     assert len(chat_server.requests) == 3
 

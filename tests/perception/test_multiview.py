@@ -21,12 +21,15 @@ def env():
 def test_points_from_two_views_merge_into_one_object(env):
     agent = HiWEAgent(AgentConfig(pointer=PointerConfig(cameras=("front", "right_shoulder"))))
     res, art = agent.run_episode(env, 0)
-    views = art["pointed_views"]
-    assert [v.camera for v in views] == ["front", "right_shoulder"]
-    obs = art["observation"]
+    views = art.pointed_views
+    assert [v.camera for v in views] == ["front", "right_shoulder"] and art.pointed is views[0]
+    obs = art.observation
     expected = sum(len(lift_points(obs.cameras[v.camera], v.points["red block"])) for v in views)
-    obj = art["scene"].object("red block")
+    obj = art.scene.object("red block")
     assert len(obj.points) == expected > len(views[0].points["red block"])
+    # The colours lifted for HGM are the first view's only: the RGB under its rounded pixels, in its order.
+    uv = np.rint(views[0].points["red block"]).astype(int)
+    np.testing.assert_array_equal(obj.colors, obs.cameras["front"].rgb[uv[:, 1], uv[:, 0]])
     # Both views see the same cube: its merged points stay within a cube's size of each other.
     assert np.all(obj.extent < 0.08)
     assert set(res.info["pointer_answers"]) == {"front", "right_shoulder"}
@@ -48,7 +51,8 @@ def test_a_failing_view_is_recorded_and_the_others_are_used(env, monkeypatch):
     monkeypatch.setattr(POINTERS, "_targets", {**POINTERS._targets, "blind_left": _BlindOnLeft})
     cfg = PointerConfig(backend="blind_left", cameras=("left_shoulder", "front"))
     res, art = HiWEAgent(AgentConfig(pointer=cfg)).run_episode(env, 1)
-    assert [v.camera for v in art["pointed_views"]] == ["front"]
+    assert [v.camera for v in art.pointed_views] == ["front"]
+    assert set(art.pointing_failures) == {"left_shoulder"}
     assert "left_shoulder" in res.info["pointing_failures"]
     assert res.failed_stage != "point"
     # Every view failing ends the episode at the point stage with the first view's error.

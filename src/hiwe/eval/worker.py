@@ -23,6 +23,10 @@ import traceback
 from collections import OrderedDict
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hiwe.types import EpisodeArtefacts
 
 MAX_ENVS = 2
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
@@ -117,18 +121,18 @@ class WorkerCache:
         self.agents.clear()
 
 
-def _save_artefacts(item: dict, result, art: dict, frames: list | None) -> dict:
+def _save_artefacts(item: dict, result, art: EpisodeArtefacts, frames: list | None) -> dict:
     policy = item.get("artefacts", "none")
     if policy == "none" or (policy == "failures" and result.success) or not item.get("artefact_dir"):
         return {}
     out = Path(item["artefact_dir"]) / item["config_hash"] / item["task"] / f"seed{item['seed']}_ep{item['episode']}"
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
-    if "pointed" in art and "observation" in art:
+    if art.pointed is not None and art.observation is not None:
         from hiwe.viz import draw_points
 
-        pointed = art["pointed"]
-        draw_points(art["observation"].cameras[pointed.camera], pointed).save(out / "points.png")
+        pointed = art.pointed
+        draw_points(art.observation.cameras[pointed.camera], pointed).save(out / "points.png")
         paths["points_picture"] = str(out / "points.png")
     if frames:
         from hiwe.viz import VideoRecorder

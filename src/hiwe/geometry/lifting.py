@@ -43,10 +43,20 @@ def lift_points(frame: CameraFrame, uv: np.ndarray) -> np.ndarray:
     return deproject(np.asarray(uv, dtype=float).reshape(-1, 2)[ok], d[ok], frame.K, frame.T_world_camera)
 
 
-def scene_object(name: str, points: np.ndarray) -> SceneObject:
-    """A SceneObject from its (N, 3) points: centre and extent of their axis-aligned bounding box."""
+def colors_at(frame: CameraFrame, uv: np.ndarray) -> np.ndarray | None:
+    """(M, 3) uint8 RGB under the (N, 2) pixels ``uv`` (each rounded to the nearest pixel), in order, those outside
+    the image left out (M <= N); None when all are outside."""
+    iuv = np.rint(uv).astype(int)
+    h, w = frame.depth.shape
+    ok = (iuv[:, 0] >= 0) & (iuv[:, 0] < w) & (iuv[:, 1] >= 0) & (iuv[:, 1] < h)
+    return frame.rgb[iuv[ok, 1], iuv[ok, 0]] if ok.any() else None
+
+
+def scene_object(name: str, points: np.ndarray, colors: np.ndarray | None = None) -> SceneObject:
+    """A SceneObject from its (N, 3) points (and (M, 3) uint8 colours): centre and extent of their axis-aligned
+    bounding box."""
     lo, hi = points.min(axis=0), points.max(axis=0)
-    return SceneObject(name=name, points=points, center=(lo + hi) / 2.0, extent=hi - lo)
+    return SceneObject(name=name, points=points, center=(lo + hi) / 2.0, extent=hi - lo, colors=colors)
 
 
 def obstacle_points(frame: CameraFrame, exclude_ids: Iterable[int], per_entity: int = 12) -> np.ndarray:
@@ -87,10 +97,13 @@ def lift_scene(
         obstacles: include obstacle points (the ``no_obstacles`` planner ablation turns this off).
         obstacle_points_per_entity: points per obstacle surface per camera.
 
+    Each object's ``colors`` are those under its pixels in the first answer's image (:func:`colors_at`).
+
     Raises:
         LiftingError: an object has no valid depth under any of its points, or a camera is missing.
     """
     answers = [pointed] if isinstance(pointed, ObjectPoints2D) else list(pointed)
+    colors: dict[str, np.ndarray | None] = {}
     merged: dict[str, list[np.ndarray]] = {}
     n_given: dict[str, int] = {}
     obstacle_sets = []
@@ -100,6 +113,8 @@ def lift_scene(
         frame = obs.cameras[ans.camera]
         own_ids: set[int] = set()
         for name, uv in ans.points.items():
+            if ans is answers[0]:
+                colors[name] = colors_at(frame, uv)
             n_given[name] = n_given.get(name, 0) + len(uv)
             merged.setdefault(name, []).append(lift_points(frame, uv))
             if frame.segmentation is not None:
@@ -114,7 +129,7 @@ def lift_scene(
         pts = np.concatenate(parts)
         if len(pts) == 0:
             raise LiftingError(f"no valid depth under any of the {n_given[name]} points of {name!r}")
-        objects.append(scene_object(name, pts))
+        objects.append(scene_object(name, pts, colors.get(name)))
     obst = np.concatenate(obstacle_sets) if obstacle_sets else np.zeros((0, 3))
     return SceneDescription(
         instruction=obs.instruction, objects=tuple(objects), obstacles=obst,

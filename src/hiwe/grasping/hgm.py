@@ -27,6 +27,7 @@ Nothing left at any step raises :class:`hiwe.errors.GraspError` naming the step.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -70,7 +71,7 @@ class HGMConfig:
     use_rgb: bool = True
     use_points: bool = True
     collision_filter: bool = True
-    selection: str = "nearest"
+    selection: Literal["nearest", "random"] = "nearest"
     generator: str = "antipodal"
     crop_margin: float = 0.03
     n_candidates: int = 350
@@ -188,8 +189,9 @@ class HGM:
             scene_object: the target (its (N, 3) world points and centre); may be None when ``use_points`` is off.
             cloud: the fused scene cloud (world frame, metres; robot excluded), e.g. from
                 :func:`hiwe.geometry.cloud.fuse_frames`.
-            object_colors: (M, 3) uint8 colours sampled from the image under the object's 2D points; the colour
-                reference of ``use_rgb`` (default: the cloud's colours nearest the object's 3D points).
+            object_colors: (M, 3) uint8 colours of the object, the colour reference of ``use_rgb``; default: the
+                colours lifted with the object (``scene_object.colors``), else the cloud's colours nearest the
+                object's 3D points.
             preferred_approach: (3,) approach direction to favour, world frame; default ``config.preferred_approach``.
             rng: random generator; default ``np.random.default_rng(config.seed)`` (the same inputs give the same
                 grasp).
@@ -209,6 +211,8 @@ class HGM:
         name = scene_object.name if scene_object is not None else ""
         label = repr(name) if name else "the scene"
 
+        if object_colors is None and scene_object is not None:
+            object_colors = scene_object.colors
         crop, target, center = self._region(scene_object, cloud, object_colors, label)
         if target.normals is None:
             target = estimate_normals(target, k=cfg.normal_neighbors)

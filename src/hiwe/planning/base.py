@@ -36,6 +36,9 @@ class Planner(ABC):
 
     #: the registry name (set by :func:`register_planner`).
     name: str = ""
+    #: True when :meth:`plan` reads the pointed image too: the agent then passes an :class:`~hiwe.types.ImageScene`
+    #: (the scene plus the first pointed camera's view); otherwise a plain :class:`~hiwe.types.SceneDescription`.
+    reads_image: bool = False
 
     @classmethod
     def from_config(cls, config: object) -> Planner:

@@ -13,7 +13,8 @@ of a move's x and y::
 
 **Lifting** (:func:`lift_image_plan`): the surface seen at pixel (U, V) — the depth under the pixel, or the median of
 its valid 3x3 neighbours (:func:`hiwe.geometry.lifting.depth_at`) — is deprojected with K and T_world_camera of the
-:class:`hiwe.types.ImageView` the pipeline attaches to the scene; the waypoint is that point's world x and y, at
+:class:`hiwe.types.ImageView` of the :class:`hiwe.types.ImageScene` the planner is given (the agent builds it
+for planners that read the image, :mod:`hiwe.geometry.image_view`); the waypoint is that point's world x and y, at
 height Z. Orientation, ``linear``, ``grasp`` and gripper commands pass through unchanged. The lifted plan is then
 validated by :func:`hiwe.planning.protocol.parse_plan` like any other (workspace, 20 waypoints, grasp then close),
 so a 2D plan is held to the same rules. A pixel outside the image or with no depth around it is a typed error
@@ -29,19 +30,14 @@ import numpy as np
 
 from hiwe.errors import OutOfWorkspaceError, PlanningError, PlanValidationError
 from hiwe.geometry.camera import deproject, project
+from hiwe.geometry.image_view import view_of, with_view
 from hiwe.geometry.lifting import depth_at
 from hiwe.planning.prompt import EXAMPLE_PLAN, example_scene, subsample_points
 from hiwe.planning.protocol import MAX_WAYPOINTS, parse_plan, plan_to_text
-from hiwe.types import CameraFrame, ImageView, ObjectPoints2D, Plan, SceneDescription, Waypoint, Workspace
+from hiwe.types import ImageScene, ImageView, Plan, SceneDescription, Waypoint, Workspace
 
 #: An unbounded box: a 2D plan is parsed with it (pixels are checked against the image, heights after lifting).
 _ANYWHERE = Workspace(low=(-np.inf, -np.inf, -np.inf), high=(np.inf, np.inf, np.inf))
-
-
-def image_view(frame: CameraFrame, pointed: ObjectPoints2D) -> ImageView:
-    """The :class:`~hiwe.types.ImageView` of a pointer's answer on ``frame`` (arrays shared, read-only)."""
-    return ImageView(camera=frame.name, K=frame.K, T_world_camera=frame.T_world_camera, depth=frame.depth,
-                     points={k: np.asarray(v, dtype=float).reshape(-1, 2) for k, v in pointed.points.items()})
 
 
 def _px(uv: np.ndarray) -> str:
@@ -62,11 +58,11 @@ def _subsample_uv(uv: np.ndarray, k: int) -> np.ndarray:
     return subsample_points(np.column_stack([uv, np.zeros(len(uv))]), k)[:, :2]
 
 
-def describe_scene_2d(scene: SceneDescription, *, max_points_per_object: int = 8, max_obstacle_points: int = 30) -> str:
+def describe_scene_2d(scene: ImageScene, *, max_points_per_object: int = 8, max_obstacle_points: int = 30) -> str:
     """The scene in image coordinates (pixels with 1 decimal; heights in metres with 3).
 
     Raises:
-        PlanningError: ``scene.view`` is None (the 2D ablation needs the pointed image).
+        PlanningError: ``scene`` is not an :class:`~hiwe.types.ImageScene` (the 2D ablation needs the pointed image).
     """
     view = require_view(scene)
     w, h = view.size
@@ -125,11 +121,12 @@ def describe_scene_2d(scene: SceneDescription, *, max_points_per_object: int = 8
 
 
 def require_view(scene: SceneDescription) -> ImageView:
-    """``scene.view``, or a PlanningError saying that the ``2d`` ablation needs it."""
-    if scene.view is None:
-        raise PlanningError("the 2d planner ablation plans in the pointed image, but the scene carries no image "
-                            "view (SceneDescription.view); the agent attaches it, a hand-made scene must set it")
-    return scene.view
+    """The image view of ``scene``, an :class:`~hiwe.types.ImageScene`; a PlanningError otherwise."""
+    view = view_of(scene)
+    if view is None:
+        raise PlanningError("the 2d planner ablation plans in the pointed image, but it was given a scene without "
+                            "one; pass an ImageScene (hiwe.geometry.image_view.image_scene), as the agent does")
+    return view
 
 
 def lift_pixel(view: ImageView, uv: np.ndarray) -> np.ndarray | None:
@@ -140,7 +137,7 @@ def lift_pixel(view: ImageView, uv: np.ndarray) -> np.ndarray | None:
     return deproject(np.asarray(uv, dtype=float).reshape(1, 2), d, view.K, view.T_world_camera)[0]
 
 
-def lift_image_plan(plan: Plan, scene: SceneDescription, *, object_names: list[str] | None = None) -> Plan:
+def lift_image_plan(plan: Plan, scene: ImageScene, *, object_names: list[str] | None = None) -> Plan:
     """Lift a plan whose moves are (u, v, height) to the world frame, and validate it like a 3D plan.
 
     Raises:
@@ -178,7 +175,7 @@ def lift_image_plan(plan: Plan, scene: SceneDescription, *, object_names: list[s
     return Plan(out.steps, plan.raw_text)
 
 
-def parse_and_lift(text: str, scene: SceneDescription, *, object_names: list[str] | None = None) -> Plan:
+def parse_and_lift(text: str, scene: ImageScene, *, object_names: list[str] | None = None) -> Plan:
     """Parse a 2D answer (``move U V Z ...``) and lift it (:func:`lift_image_plan`); ``raw_text`` is ``text``."""
     require_view(scene)
     plan = parse_plan(text, _ANYWHERE, max_waypoints=MAX_WAYPOINTS, object_names=object_names)
@@ -195,7 +192,7 @@ _EXAMPLE_T = np.array([[0.0, 0.4226, -0.9063, 1.67], [1.0, 0.0, 0.0, 0.0], [0.0,
                        [0.0, 0.0, 0.0, 1.0]])
 
 
-def _example_2d() -> tuple[SceneDescription, str]:
+def _example_2d() -> tuple[ImageScene, str]:
     """The 3D worked example seen by the example camera, and its plan in pixels.
 
     A waypoint's pixel is where the camera sees the surface under it (the top of the highest example point within
@@ -220,7 +217,7 @@ def _example_2d() -> tuple[SceneDescription, str]:
         else:
             line = body.strip()  # the 3D example's notes quote heights this view does not show
         lines.append(line)
-    return replace(ex, view=view), "\n".join(lines) + "\n"
+    return with_view(ex, view), "\n".join(lines) + "\n"
 
 
 def _protocol_2d(max_waypoints: int) -> str:
@@ -282,7 +279,7 @@ PLAN:
 
 
 def build_messages_2d(
-    scene: SceneDescription, *, max_waypoints: int = MAX_WAYPOINTS, max_points_per_object: int = 8,
+    scene: ImageScene, *, max_waypoints: int = MAX_WAYPOINTS, max_points_per_object: int = 8,
     max_obstacle_points: int = 30,
 ) -> list[dict[str, str]]:
     """The chat messages of the 2D ablation (as :func:`hiwe.planning.prompt.build_messages`, in pixels)."""
@@ -296,7 +293,6 @@ def build_messages_2d(
 __all__ = [
     "build_messages_2d",
     "describe_scene_2d",
-    "image_view",
     "lift_image_plan",
     "lift_pixel",
     "parse_and_lift",

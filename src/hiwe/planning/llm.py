@@ -248,6 +248,11 @@ class LLMPlanner(Planner):
         self.max_obstacle_points = int(max_obstacle_points)
         self.cache = ResponseCache(cache_dir, secrets=self._secrets()) if cache else None
 
+    @property
+    def reads_image(self) -> bool:  # type: ignore[override]
+        """The ``2d`` ablation plans in the pointed image (it is given an :class:`~hiwe.types.ImageScene`)."""
+        return self.ablation == "2d"
+
     # -- what a backend provides -----------------------------------------------------------------------------------
 
     @property

@@ -280,6 +280,10 @@ class RulesPlanner(Planner):
         push_standoff: distance between the fingers and the block's back face before a push.
     """
 
+    #: the open_wine and jenga skills correct the pointed points for where the camera saw them from (its pose and
+    #: focal length), when the scene is an :class:`~hiwe.types.ImageScene`.
+    reads_image = True
+
     def __init__(
         self,
         *,

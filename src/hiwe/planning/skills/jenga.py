@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from hiwe.errors import PlanningError
+from hiwe.geometry.image_view import view_of
 from hiwe.planning.rules import RulesPlanner
 from hiwe.planning.skills._tabletop import find_object, move, rectangle_orientation, snap_direction, words
 from hiwe.types import ImageView, SceneDescription, SceneObject
@@ -119,7 +120,7 @@ class JengaPull:
 
     def lines(self, planner: RulesPlanner, scene: SceneDescription) -> list[str]:
         brick, tower = _objects(scene)
-        b = _Brick(brick, tower, scene.view)
+        b = _Brick(brick, tower, view_of(scene))
         a = b.approach()
         g = b.at(b.end - self.GRASP_INSIDE)
         return [
@@ -147,7 +148,7 @@ class JengaInsert:
 
     def lines(self, planner: RulesPlanner, scene: SceneDescription) -> list[str]:
         brick, tower = _objects(scene)
-        b = _Brick(brick, tower, scene.view)
+        b = _Brick(brick, tower, view_of(scene))
         if b.end <= b.face + self.STOP:
             raise PlanningError(f"rules planner: {brick.name!r} does not stick out of {tower.name!r}; nothing to push")
         a = b.approach(self.PITCH_DEG)

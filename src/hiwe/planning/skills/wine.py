@@ -22,6 +22,7 @@ import re
 import numpy as np
 
 from hiwe.errors import PlanningError
+from hiwe.geometry.image_view import view_of
 from hiwe.planning.rules import RulesPlanner
 from hiwe.planning.skills._lines import move_line
 from hiwe.types import SceneDescription, SceneObject
@@ -59,9 +60,10 @@ class OpenWineSkill:
         top = float(pts[:, 2].max())
         face = pts[pts[:, 2] >= top - 0.003]
         xy = face[:, :2].mean(axis=0)
-        if scene.view is None:
+        view = view_of(scene)
+        if view is None:
             return xy, "centre of the cap's top-face points"
-        away = xy - np.asarray(scene.view.T_world_camera, dtype=float)[:2, 3]
+        away = xy - np.asarray(view.T_world_camera, dtype=float)[:2, 3]
         n = float(np.linalg.norm(away))
         if n < 1e-6:
             return xy, "centre of the cap's top-face points"
