@@ -27,7 +27,7 @@ Nothing left at any step raises :class:`hiwe.errors.GraspError` naming the step.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -160,19 +160,10 @@ class HGM:
             self.gripper = GripperModel(open_width=self.config.max_width, margin=self.config.collision_margin)
 
     # --- public -------------------------------------------------------------------------------------------
-    def grasp(
-        self,
-        scene_object: SceneObject | None,
-        cloud: PointCloud,
-        *,
-        object_colors: np.ndarray | None = None,
-        preferred_approach: np.ndarray | None = None,
-        rng: np.random.Generator | None = None,
-    ) -> Grasp:
-        """Select a grasp on ``scene_object`` in the fused scene ``cloud``; see :meth:`solve`."""
-        return self.solve(
-            scene_object, cloud, object_colors=object_colors, preferred_approach=preferred_approach, rng=rng
-        ).grasp
+    def grasp(self, scene_object: SceneObject | None, cloud: PointCloud, **options: Any) -> Grasp:
+        """The grasp :meth:`solve` selects on ``scene_object`` in the fused scene ``cloud``; ``options`` are its
+        keywords (``object_colors``, ``preferred_approach``, ``rng``)."""
+        return self.solve(scene_object, cloud, **options).grasp
 
     def solve(
         self,

@@ -142,6 +142,19 @@ def _add(store: dict[str, list], name: str, item: np.ndarray) -> None:
     store.setdefault(name, []).append(item)
 
 
+def _add_point_or_box(points: dict[str, list], boxes: dict[str, list], name: str, vals: list[float],
+                      frame: CoordFrame, image_size: tuple[int, int]) -> bool:
+    """Add 2 numbers (x, y) in ``frame`` to ``points``, 4 (x0, y0, x1, y1) to ``boxes``, as pixels of the
+    (W, H) image; False (nothing added) for any other count."""
+    if len(vals) == 2:
+        _add(points, name, frame.to_pixels(vals, image_size)[0])
+    elif len(vals) == 4:
+        _add(boxes, name, frame.boxes_to_pixels(vals, image_size)[0])
+    else:
+        return False
+    return True
+
+
 def _stack(store: dict[str, list], width: int) -> dict[str, np.ndarray]:
     return {k: np.asarray(v, dtype=float).reshape(-1, width) for k, v in store.items()}
 
@@ -183,11 +196,7 @@ def parse_robopoint(text: str, image_size: tuple[int, int], *, name: str = DEFAU
         vals = _finite([float(p) for p in parts], "RoboPoint answer")
         normalised = any(("." in p) or ("e" in p.lower()) for p in parts)
         frame = CoordFrame("norm1") if normalised else CoordFrame("pixel", pixel_size)
-        if len(vals) == 2:
-            _add(points, name, frame.to_pixels(vals, image_size)[0])
-        elif len(vals) == 4:
-            _add(boxes, name, frame.boxes_to_pixels(vals, image_size)[0])
-        else:
+        if not _add_point_or_box(points, boxes, name, vals, frame, image_size):
             raise PointParseError(f"tuple ({body}) has {len(vals)} numbers; points have 2, boxes 4")
     return ParsedAnswer(points=_stack(points, 2), boxes=_stack(boxes, 4), format="robopoint")
 
@@ -231,11 +240,7 @@ def parse_qwen2(text: str, image_size: tuple[int, int], *, coords: CoordFrame | 
         if _Q2_TUPLE.sub("", body).replace(",", "").strip():
             raise PointParseError(f"box for {label!r}: expected (x, y) tuples, got {body.strip()!r}")
         vals = _finite([float(x) for t in tuples for x in t], f"box for {label!r}")
-        if len(tuples) == 1:
-            _add(points, label, coords.to_pixels(vals, image_size)[0])
-        elif len(tuples) == 2:
-            _add(boxes, label, coords.boxes_to_pixels(vals, image_size)[0])
-        else:
+        if not _add_point_or_box(points, boxes, label, vals, coords, image_size):  # 1 (x, y) tuple or 2
             raise PointParseError(f"box for {label!r} has {len(tuples)} tuples; a point has 1, a box 2")
     return ParsedAnswer(points=_stack(points, 2), boxes=_stack(boxes, 4), format="qwen2")
 
