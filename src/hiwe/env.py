@@ -12,6 +12,7 @@ import numpy as np
 from hiwe.sim.world import World, WorldBuilder, WorldConfig
 from hiwe.tasks import TASKS
 from hiwe.tasks.base import Task
+from hiwe.types import Evaluation
 
 
 class TaskEnv:
@@ -42,7 +43,7 @@ class TaskEnv:
         mujoco.mj_forward(w.model, w.data)
         return self.instruction
 
-    def evaluate(self) -> dict:
+    def evaluate(self) -> Evaluation:
         """The task's success check on the current state."""
         mujoco.mj_forward(self.world.model, self.world.data)
         return self.task.evaluate(self.world)

@@ -251,10 +251,10 @@ class HiWEAgent:
             reason = f"{type(e).__name__}: {e}"
         with timer(Stage.EVALUATE.value):
             ev = env.evaluate()
-        success = bool(ev.get("success", False)) and failed_stage is None
+        success = ev.success and failed_stage is None
         if failed_stage is None and not success:
-            reason = f"task check failed: {ev.get('reason', '')}"
-        info = {k: v for k, v in ev.items() if k != "success"}
+            reason = f"task check failed: {ev.reason}"
+        info = ev.info
         info["grasp_mode"] = env.world.config.grasp_mode
         if art.pointed is not None:
             info["pointer_answer"] = art.pointed.raw_text

@@ -327,6 +327,48 @@ class Stage(str, Enum):
 
 
 @dataclass(frozen=True)
+class Evaluation:
+    """A task's judgement of the current simulator state (the outcome stage's value).
+
+    Attributes:
+        predicates: the task's named success conditions and whether each holds (e.g. ``{"over_target": True,
+            "resting": True, "released": False}``), in the task's order; at least one.
+        reason: what failed, for a user ("" on success).
+        extras: measured quantities kept with the episode (``lifted_m``, ``lid_open_deg``, ...), by name, in order.
+    """
+
+    predicates: dict[str, bool]
+    reason: str = ""
+    extras: dict[str, object] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.predicates:
+            raise ValueError("Evaluation: a task judges at least one predicate")
+        object.__setattr__(self, "predicates", {k: bool(v) for k, v in self.predicates.items()})
+
+    @property
+    def success(self) -> bool:
+        """True when every predicate holds."""
+        return all(self.predicates.values())
+
+    @property
+    def info(self) -> dict[str, object]:
+        """What an episode stores of it (:attr:`EpisodeResult.info`): the extras, then ``reason``."""
+        return {**self.extras, "reason": self.reason}
+
+    @classmethod
+    def judge(cls, checks: list[tuple[str, bool, str]], **extras: object) -> Evaluation:
+        """From ``(name, holds, why)`` checks: ``reason`` joins, with "; ", the non-empty ``why`` of each that fails.
+
+        Args:
+            checks: predicate name, whether it holds, what to say when it does not ("": nothing).
+            **extras: measured quantities (see :attr:`extras`).
+        """
+        reason = "; ".join(why for _, ok, why in checks if not ok and why)
+        return cls({name: ok for name, ok, _ in checks}, reason, dict(extras))
+
+
+@dataclass(frozen=True)
 class EpisodeResult:
     """The outcome of one episode.
 

@@ -15,7 +15,7 @@ def test_reset_is_reproducible_from_the_seed(lift_env):
     lift_env.reset(4)
     np.testing.assert_allclose(lift_env.world.body_pos("cube_main"), a, atol=1e-12)
     assert np.linalg.norm(a - b) > 1e-4
-    assert not lift_env.evaluate()["success"]
+    assert not lift_env.evaluate().success
 
 
 def test_the_arm_holds_still_under_the_servos(lift_env):

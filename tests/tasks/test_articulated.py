@@ -38,7 +38,7 @@ def test_box_lid_hinge_has_rlbenchs_limits_and_rests_where_the_task_starts(task,
         assert np.allclose(m.jnt_range[j.id], [-0.2531, 2.3649])
         assert "box lid" not in w.graspable  # friction only, as in RLBench
         w.step(500)  # gravity holds it at its limit
-        assert env.evaluate()["lid_open_deg"] == pytest.approx(start_deg, abs=0.5)
+        assert env.evaluate().extras["lid_open_deg"] == pytest.approx(start_deg, abs=0.5)
         # the shut lid lies level on the box's rim, 0.155 m up
         set_joint_q(w, "obj/box lid/hinge", -0.2531)
         mujoco.mj_forward(m, w.data)
@@ -86,7 +86,7 @@ def test_wine_cap_is_held_by_its_thread_until_turned_150_degrees(wine):
     w.step(250)
     w.data.xfrc_applied[cap] = 0.0
     ev = wine.evaluate()
-    assert ev["released"] and ev["lifted_m"] >= 0.016 and ev["success"]
+    assert ev.predicates == {"unscrewed": True, "lifted": True} and ev.extras["lifted_m"] >= 0.016 and ev.success
 
 
 def _press(env, force: float, steps: int = 400) -> None:
@@ -110,13 +110,13 @@ def test_lamp_button_is_a_250_N_per_m_spring_and_lights_the_lamp_at_25_mm(lamp):
     _press(lamp, 5.0)
     assert task.press_depth(w) == pytest.approx(0.016, abs=1.5e-3)
     assert not task.light_on and np.allclose(w.model.geom_rgba[bulb], off)
-    assert not lamp.evaluate()["success"]
+    assert not lamp.evaluate().success
     # 7.5 N: pressed beyond 25 mm: the bulb lights, and stays lit once the button springs back
     _press(lamp, 7.5)
     assert task.press_depth(w) >= 0.025 and task.light_on
     w.step(500)
     assert task.press_depth(w) < 1e-3
-    assert lamp.evaluate()["success"] and not np.allclose(w.model.geom_rgba[bulb], off)
+    assert lamp.evaluate().success and not np.allclose(w.model.geom_rgba[bulb], off)
     # a new episode switches it off again
     lamp.reset(1)
     assert not task.light_on and np.allclose(w.model.geom_rgba[bulb], off)
@@ -132,9 +132,9 @@ def test_jar_lid_is_free_graspable_and_counts_once_lifted_15_mm():
         assert np.allclose(w.model.geom_rgba[jar][:3], COLORS[env.task.color])
         j = w.model.body("obj/jar lid/0").jntadr[0]
         assert w.model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE
-        assert not env.evaluate()["success"]
+        assert not env.evaluate().success
         w.data.qpos[w.model.jnt_qposadr[j] + 2] += 0.016
-        assert env.evaluate()["success"]
+        assert env.evaluate().success
     finally:
         env.close()
 

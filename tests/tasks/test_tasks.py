@@ -6,6 +6,7 @@ import pytest
 from hiwe.env import TaskEnv
 from hiwe.errors import UnknownNameError
 from hiwe.tasks import TASKS
+from hiwe.types import Evaluation
 
 
 @pytest.fixture(scope="module", params=TASKS.names())
@@ -75,7 +76,8 @@ def test_a_do_nothing_episode_fails(env):
     env.reset(0)
     env.world.step(500)
     ev = env.evaluate()
-    assert ev["success"] is False and ev["reason"]
+    assert isinstance(ev, Evaluation) and ev.success is False and ev.reason
+    assert not all(ev.predicates.values()) and ev.info["reason"] == ev.reason
 
 
 def test_unknown_task_lists_the_valid_names():

@@ -37,7 +37,7 @@ class RobosuiteTask:
         entities: entity name -> robosuite body names; each body's subtree belongs to the entity.
         support: ``"table"`` (the table top is HiWE's z = 0) or a body whose top face is (``bin1``: the floor of
             the bin the object starts in).
-        cameras: HiWE camera names observed (:data:`hiwe.suites.robosuite_env.CAMERAS`); the first is pointed on
+        cameras: HiWE camera names observed (:data:`hiwe.suites.robosuite_world.CAMERAS`); the first is pointed on
             unless the agent says otherwise (its default, ``front``, is robosuite's ``agentview``).
         env_kwargs: extra ``robosuite.make`` options.
     """

@@ -6,7 +6,8 @@ A task
   "target") that the oracle pointer, the segmentation and the scene description all use;
 - places them for an episode from the episode's random generator (:meth:`Task.initialize_episode`);
 - samples its instruction (:meth:`Task.sample_instruction`);
-- judges the outcome from simulator state (:meth:`Task.evaluate`).
+- judges the outcome from simulator state (:meth:`Task.evaluate`): named predicates, success when all hold, and a
+  reason (:class:`hiwe.types.Evaluation`; :meth:`Evaluation.judge` builds one from the checks below).
 
 ``relevant_objects`` are the entities an ideal pointer should point at; only the *oracle* pointer reads them
 (privileged information, named as such).
@@ -22,7 +23,10 @@ import numpy as np
 
 from hiwe.geometry.rotations import yaw_quat
 from hiwe.sim.world import World, WorldBuilder
-from hiwe.types import Plan, Workspace
+from hiwe.types import Evaluation, Plan, Workspace
+
+#: One success condition: (predicate name, whether it holds, what to say when it does not).
+Check = tuple[str, bool, str]
 
 
 @dataclass(frozen=True)
@@ -60,8 +64,9 @@ class Task:
         """Place the objects for an episode; called after the robot is reset."""
         raise NotImplementedError
 
-    def evaluate(self, world: World) -> dict:
-        """Judge the current state: ``{"success": bool, "reason": str, ...}`` (reason says what failed)."""
+    def evaluate(self, world: World) -> Evaluation:
+        """Judge the current state: named predicates (success when all hold), the reason of what failed, and
+        measured extras (stored with the episode)."""
         raise NotImplementedError
 
     def reference_plan(self, world: World) -> Plan:
@@ -147,6 +152,31 @@ class Task:
         eid, d = int(world.entity_ids[entity]), world.data
         return any({int(world.geom_entity[c.geom1]), int(world.geom_entity[c.geom2])} == {1, eid}
                    for c in d.contact[: d.ncon])
+
+    @staticmethod
+    def released_check(world: World, entity: str, label: str) -> Check:
+        """``released``: the robot no longer holds ``entity`` (:meth:`is_held`); else "<label> still held"."""
+        return "released", not Task.is_held(world, entity), f"{label} still held"
+
+    @staticmethod
+    def lift_check(world: World, entity: str, z0: float, minimum: float, label: str, verb: str = "lifted",
+                   digits: int = 0) -> tuple[Check, float]:
+        """``lifted``: entity ``entity``'s first body has risen at least ``minimum`` above ``z0`` (world z, metres).
+
+        Returns:
+            (the check, saying "<label> <verb> 2.1 cm < 3 cm" (``digits`` decimals on the minimum) when it fails;
+            the rise, metres).
+        """
+        lifted = float(Task.pose_of(world, entity)[0][2]) - z0
+        return ("lifted", lifted >= minimum,
+                f"{label} {verb} {lifted * 100:.1f} cm < {minimum * 100:.{digits}f} cm"), lifted
+
+    @staticmethod
+    def lifted_evaluation(world: World, entity: str, z0: float, minimum: float, label: str, verb: str = "lifted",
+                          digits: int = 0) -> Evaluation:
+        """The judgement of a lifting task: the one :meth:`lift_check` predicate, the rise as ``lifted_m``."""
+        check, lifted = Task.lift_check(world, entity, z0, minimum, label, verb, digits)
+        return Evaluation.judge([check], lifted_m=lifted)
 
     @staticmethod
     def settle(world: World, steps: int = 200) -> None:

@@ -11,7 +11,7 @@ from hiwe.planning.skills._lines import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.articulated import geom_corners, in_front_view, joint_q, robot_clearance, set_joint_q
 from hiwe.tasks.base import Task
-from hiwe.types import Plan
+from hiwe.types import Evaluation, Plan
 
 #: Box outer size (x along the hinge, y across, z), wall thickness, metres (RLBench).
 BOX_SIZE = (0.35, 0.25, 0.15)
@@ -108,11 +108,11 @@ class _HingedBoxTask(Task):
         set_joint_q(world, "obj/box lid/hinge", self.Q_START)
         self.settle(world)
 
-    def _evaluate(self, world: World, ok: bool, want: str) -> dict:
+    def _evaluate(self, world: World, name: str, ok: bool, want: str) -> Evaluation:
+        """Predicate ``name`` (the lid's state, ``ok``); ``want`` says the threshold when it fails."""
         q = self.lid_q(world)
         deg = float(np.rad2deg(q - Q_SHUT))
-        return {"success": bool(ok), "lid_q": q, "lid_open_deg": deg,
-                "reason": "" if ok else f"lid opened {deg:.1f} deg from shut; {want}"}
+        return Evaluation.judge([(name, ok, f"lid opened {deg:.1f} deg from shut; {want}")], lid_q=q, lid_open_deg=deg)
 
 
 def _lid_dirs(u0: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -149,8 +149,8 @@ class CloseBox(_HingedBoxTask):
     #: distance of the fist from the hinge along the lid, metres (RLBench's demo arc radius)
     PUSH_RADIUS: ClassVar[float] = 0.25
 
-    def evaluate(self, world: World) -> dict:
-        return self._evaluate(world, self.lid_q(world) < self.Q_SUCCESS, "needs < 1.0 deg (shut)")
+    def evaluate(self, world: World) -> Evaluation:
+        return self._evaluate(world, "shut", self.lid_q(world) < self.Q_SUCCESS, "needs < 1.0 deg (shut)")
 
     def reference_plan(self, world: World) -> Plan:
         """PRIVILEGED: a closed fist under the lid, fingers along it pointing at the hinge, sweeps it up and over
@@ -204,8 +204,8 @@ class OpenBox(_HingedBoxTask):
     #: TCP distance from the hinge when pinching the lid's free edge (which is 0.2655 m from it), metres
     PINCH_RADIUS: ClassVar[float] = 0.263
 
-    def evaluate(self, world: World) -> dict:
-        return self._evaluate(world, self.lid_q(world) > self.Q_SUCCESS, "needs > 90 deg (past vertical)")
+    def evaluate(self, world: World) -> Evaluation:
+        return self._evaluate(world, "open", self.lid_q(world) > self.Q_SUCCESS, "needs > 90 deg (past vertical)")
 
     def reference_plan(self, world: World) -> Plan:
         """PRIVILEGED: a horizontal gripper pinches the lid's free edge (fingers closing across the 1 cm lid),

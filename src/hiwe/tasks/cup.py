@@ -11,7 +11,7 @@ from hiwe.geometry.rotations import mat_to_quat, rot_about
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task
 from hiwe.tasks.colors import rgba
-from hiwe.types import Plan
+from hiwe.types import Evaluation, Plan
 
 _Y, _Z = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
 #: Cup: outer radius at the rim and at the bottom, height, wall and floor thickness, metres; wall segments.
@@ -128,14 +128,8 @@ class PickupCup(Task):
                         sides.add("left" if body.endswith(("leftfinger", "joint1_tip")) else "right")
         return sides == {"left", "right"}
 
-    def evaluate(self, world: World) -> dict:
-        lifted = float(self.pose_of(world, "red cup")[0][2]) - self._z0
-        up = lifted >= self.LIFT
+    def evaluate(self, world: World) -> Evaluation:
+        lifted_check, lifted = self.lift_check(world, "red cup", self._z0, self.LIFT, "red cup")
         grasped = self._grasped(world)
-        ok = up and grasped
-        reasons = []
-        if not up:
-            reasons.append(f"red cup lifted {lifted * 100:.1f} cm < {self.LIFT * 100:.0f} cm")
-        if not grasped:
-            reasons.append("red cup not grasped")
-        return {"success": bool(ok), "lifted_m": lifted, "grasped": grasped, "reason": "; ".join(reasons)}
+        return Evaluation.judge([lifted_check, ("grasped", grasped, "red cup not grasped")],
+                                lifted_m=lifted, grasped=grasped)

@@ -12,7 +12,7 @@ from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.articulated import in_front_view, robot_clearance
 from hiwe.tasks.base import Task
 from hiwe.tasks.colors import COLORS, rgba
-from hiwe.types import Plan
+from hiwe.types import Evaluation, Plan
 
 #: Jar body radius and height, neck radius and top, metres (RLBench: ~9.1 cm across, 10.6 cm tall).
 JAR_RADIUS, JAR_BODY_TOP = 0.0455, 0.096
@@ -96,12 +96,8 @@ class OpenJar(Task):
         self.settle(world)
         self._z0 = float(self.pose_of(world, "jar lid")[0][2])
 
-    def evaluate(self, world: World) -> dict:
-        z = float(self.pose_of(world, "jar lid")[0][2])
-        lifted = z - self._z0
-        ok = lifted >= self.LIFT
-        return {"success": bool(ok), "lifted_m": lifted,
-                "reason": "" if ok else f"jar lid raised {lifted * 100:.1f} cm < {self.LIFT * 100:.1f} cm"}
+    def evaluate(self, world: World) -> Evaluation:
+        return self.lifted_evaluation(world, "jar lid", self._z0, self.LIFT, "jar lid", verb="raised", digits=1)
 
     def reference_plan(self, world: World) -> Plan:
         """PRIVILEGED: top-down grasp of the true lid at its mid-height, a cosmetic 90-degree anticlockwise twist,

@@ -17,7 +17,7 @@ from hiwe.geometry.rotations import rot_about, yaw_of
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task
 from hiwe.tasks.colors import rgba
-from hiwe.types import Plan
+from hiwe.types import Evaluation, Plan
 
 _Z = np.array([0.0, 0.0, 1.0])
 #: Stock RLBench brick (the tower's 14 static bricks): x, y, z edge lengths with the long axis along x, metres.
@@ -178,11 +178,10 @@ class PlayJenga(_JengaScene):
             f"move {self._fmt(end + u * 0.13)} linear",
         ])
 
-    def evaluate(self, world: World) -> dict:
+    def evaluate(self, world: World) -> Evaluation:
         d = self._displacement(world)
-        ok = d >= self.PULL
-        return {"success": bool(ok), "pulled_m": d,
-                "reason": "" if ok else f"brick pulled {d * 100:.1f} cm out < {self.PULL * 100:.0f} cm"}
+        return Evaluation.judge([("pulled_out", d >= self.PULL,
+                                  f"brick pulled {d * 100:.1f} cm out < {self.PULL * 100:.0f} cm")], pulled_m=d)
 
 
 class InsertBlock(_JengaScene):
@@ -232,13 +231,11 @@ class InsertBlock(_JengaScene):
             f"move {self._fmt(stop + u * 0.08)} linear",
         ])
 
-    def evaluate(self, world: World) -> dict:
+    def evaluate(self, world: World) -> Evaluation:
         protrusion = PROTRUSION + self._displacement(world)
-        ok = -self.MAX_RECESS <= protrusion <= self.MAX_PROTRUSION
-        if ok:
-            reason = ""
-        elif protrusion > self.MAX_PROTRUSION:
-            reason = f"brick still sticks out {protrusion * 100:.1f} cm > {self.MAX_PROTRUSION * 100:.0f} cm"
-        else:
-            reason = f"brick pushed {-protrusion * 100:.1f} cm past the tower face"
-        return {"success": bool(ok), "protrusion_m": protrusion, "reason": reason}
+        return Evaluation.judge([
+            ("pushed_in", protrusion <= self.MAX_PROTRUSION,
+             f"brick still sticks out {protrusion * 100:.1f} cm > {self.MAX_PROTRUSION * 100:.0f} cm"),
+            ("not_through", -self.MAX_RECESS <= protrusion,
+             f"brick pushed {-protrusion * 100:.1f} cm past the tower face"),
+        ], protrusion_m=protrusion)

@@ -10,7 +10,7 @@ import numpy as np
 from hiwe.geometry.rotations import mat_to_quat, rot_about
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task, footprint_contains
-from hiwe.types import Plan
+from hiwe.types import Evaluation, Plan
 
 _X, _Y, _Z = np.eye(3)
 #: Chopping board (x, y, z) edge lengths and its centre in the root frame, metres.
@@ -158,21 +158,16 @@ class PutKnife(Task):
             f"move {lay[0]:.4f} {lay[1]:.4f} {lay_z + 0.10:.4f} linear",
         ])
 
-    def evaluate(self, world: World) -> dict:
+    def evaluate(self, world: World) -> Evaluation:
         p, R = self.pose_of(world, "knife")
         centre = p + R @ np.array([0.0, 0.0, (KNIFE_TOP + KNIFE_TIP) / 2])
         b, Rb = self.pose_of(world, "chopping board")
-        over = footprint_contains(b, Rb, (FOOTPRINT[0] / 2, FOOTPRINT[1] / 2), centre)
         height = float(centre[2] - BOARD[2])
-        low = height <= self.MAX_HEIGHT
-        held = self.is_held(world, "knife")
-        ok = over and low and not held
-        reasons = []
-        if not over:
-            reasons.append(f"knife centre {np.linalg.norm(centre[:2] - b[:2]) * 100:.1f} cm from the board's centre, "
-                           "outside its 30 x 30 cm footprint")
-        if not low:
-            reasons.append(f"knife centre {height * 100:.1f} cm above the board (not lying on it)")
-        if held:
-            reasons.append("knife still held")
-        return {"success": bool(ok), "height_m": height, "reason": "; ".join(reasons)}
+        return Evaluation.judge([
+            ("over_board", footprint_contains(b, Rb, (FOOTPRINT[0] / 2, FOOTPRINT[1] / 2), centre),
+             f"knife centre {np.linalg.norm(centre[:2] - b[:2]) * 100:.1f} cm from the board's centre, "
+             "outside its 30 x 30 cm footprint"),
+            ("lying", height <= self.MAX_HEIGHT,
+             f"knife centre {height * 100:.1f} cm above the board (not lying on it)"),
+            self.released_check(world, "knife", "knife"),
+        ], height_m=height)

@@ -11,7 +11,7 @@ from hiwe.planning.skills._lines import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.articulated import geom_corners, in_front_view, joint_q, robot_clearance, set_joint_q
 from hiwe.tasks.base import Task
-from hiwe.types import Plan
+from hiwe.types import Evaluation, Plan
 
 #: Button housing half sizes (our choice: a 6 x 6 x 3 cm block), metres.
 HOUSING_HALF = (0.03, 0.03, 0.015)
@@ -132,12 +132,10 @@ class LampOn(Task):
         world.step_hooks.append(self._switch)
         self.settle(world)
 
-    def evaluate(self, world: World) -> dict:
-        ok = self.light_on
-        return {"success": bool(ok), "light_on": self.light_on, "max_press_m": self.max_press,
-                "press_m": self.press_depth(world),
-                "reason": "" if ok else f"button pressed {self.max_press * 1000:.1f} mm at most < "
-                                        f"{PRESS * 1000:.0f} mm: the light is off"}
+    def evaluate(self, world: World) -> Evaluation:
+        why = f"button pressed {self.max_press * 1000:.1f} mm at most < {PRESS * 1000:.0f} mm: the light is off"
+        return Evaluation.judge([("light_on", self.light_on, why)], light_on=self.light_on,
+                                max_press_m=self.max_press, press_m=self.press_depth(world))
 
     def reference_plan(self, world: World) -> Plan:
         """PRIVILEGED: closed gripper (a fist) above the true button, fingers side by side across the direction

@@ -10,7 +10,7 @@ import numpy as np
 from hiwe.geometry.rotations import mat_to_quat, rot_about
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task, footprint_contains
-from hiwe.types import Plan
+from hiwe.types import Evaluation, Plan
 
 _X, _Z = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
 #: Container: floor (x, y) and thickness; walls: length, slant width, thickness, flare from the floor (degrees).
@@ -115,21 +115,17 @@ class SortMustard(Task):
             f"move {t[0]:.4f} {t[1]:.4f} {release + 0.10:.4f} linear",
         ])
 
-    def evaluate(self, world: World) -> dict:
+    def evaluate(self, world: World) -> Evaluation:
         p, R = self.pose_of(world, "mustard bottle")
         centre = p + R @ np.array([0.0, 0.0, BOTTLE[2] / 2])
         t, Rt = self.pose_of(world, "container")
         inside = footprint_contains(t, Rt, (DETECTOR[0] / 2, DETECTOR[1] / 2), centre)
         h = float(centre[2] - t[2] - FLOOR[2])
-        low = 0.0 <= h <= DETECTOR[2]
-        held = self.is_held(world, "mustard bottle")
-        ok = inside and low and not held
-        reasons = []
-        if not inside:
-            reasons.append(f"bottle centre {np.linalg.norm(centre[:2] - t[:2]) * 100:.1f} cm from the container's "
-                           "centre, outside it")
-        elif not low:
-            reasons.append(f"bottle centre {h * 100:.1f} cm above the container's floor (detector: 0..10 cm)")
-        if held:
-            reasons.append("bottle still held")
-        return {"success": bool(ok), "reason": "; ".join(reasons)}
+        return Evaluation.judge([
+            ("over_container", inside, f"bottle centre {np.linalg.norm(centre[:2] - t[:2]) * 100:.1f} cm from the "
+             "container's centre, outside it"),
+            # the height is only worth saying for a bottle over the container
+            ("in_detector", 0.0 <= h <= DETECTOR[2],
+             f"bottle centre {h * 100:.1f} cm above the container's floor (detector: 0..10 cm)" if inside else ""),
+            self.released_check(world, "mustard bottle", "bottle"),
+        ])

@@ -9,7 +9,7 @@ import numpy as np
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import BoxObject, Task
 from hiwe.tasks.colors import rgba
-from hiwe.types import Plan
+from hiwe.types import Evaluation, Plan
 
 _DISTRACTOR_COLORS = ("lime", "blue", "yellow", "cyan", "magenta", "orange", "purple", "teal", "azure", "white")
 
@@ -74,12 +74,5 @@ class PickAndLift(Task):
             f"move {x:.4f} {y:.4f} 0.1500 linear",
         ])
 
-    def evaluate(self, world: World) -> dict:
-        z = float(self.pose_of(world, "red block")[0][2])
-        lifted = z - self._z0
-        ok = lifted >= self.LIFT
-        return {
-            "success": bool(ok),
-            "lifted_m": lifted,
-            "reason": "" if ok else f"red block lifted {lifted * 100:.1f} cm < {self.LIFT * 100:.0f} cm",
-        }
+    def evaluate(self, world: World) -> Evaluation:
+        return self.lifted_evaluation(world, "red block", self._z0, self.LIFT, "red block")

@@ -10,7 +10,7 @@ from hiwe.geometry.rotations import rot_about
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import BoxObject, Task, footprint_contains
 from hiwe.tasks.colors import rgba
-from hiwe.types import Plan
+from hiwe.types import Evaluation, Plan
 
 _INSTRUCTIONS = (
     "slide the block to target",
@@ -98,22 +98,15 @@ class PutBlock(Task):
         over = footprint_contains(t, Rt, (self.TARGET / 2, self.TARGET / 2), p)
         return over, f"block centre {np.linalg.norm(p[:2] - t[:2]) * 100:.1f} cm from the target, not over it"
 
-    def evaluate(self, world: World) -> dict:
+    def evaluate(self, world: World) -> Evaluation:
         p, Rb = self.pose_of(world, "block")
         t, Rt = self.pose_of(world, "target")
-        on_target, why = self._on_target(p, Rb, t, Rt)
         bottom = p[2] - self.BLOCK / 2
-        resting = bottom < 0.01
-        held = self.is_held(world, "block")
-        ok = on_target and resting and not held
-        reasons = []
-        if not on_target:
-            reasons.append(why)
-        if not resting:
-            reasons.append(f"block bottom {bottom * 100:.1f} cm above the table")
-        if held:
-            reasons.append("block still held")
-        return {"success": bool(ok), "distance_m": float(np.linalg.norm(p[:2] - t[:2])), "reason": "; ".join(reasons)}
+        return Evaluation.judge([
+            ("on_target", *self._on_target(p, Rb, t, Rt)),
+            ("resting", bottom < 0.01, f"block bottom {bottom * 100:.1f} cm above the table"),
+            self.released_check(world, "block", "block"),
+        ], distance_m=float(np.linalg.norm(p[:2] - t[:2])))
 
 class PushBlock(PutBlock):
     """Slide the block onto the target (RLBench's stock ``slide_block_to_target``).

@@ -32,9 +32,9 @@ def run_reference(env: TaskEnv, seed: int, motion: MotionConfig | None = None) -
         failed = e.stage.value if e.stage is not None else "config"
         reason = f"{type(e).__name__}: {e}"
     ev = env.evaluate()
-    ok = bool(ev["success"]) and failed is None
+    ok = ev.success and failed is None
     if failed is None and not ok:
-        reason = f"task check failed: {ev.get('reason', '')}"
+        reason = f"task check failed: {ev.reason}"
     return {
         "task": env.task.name, "seed": int(seed), "grasp_mode": env.world.config.grasp_mode, "success": ok,
         "failed_stage": failed, "reason": reason, "wall_s": time.perf_counter() - t0,

@@ -10,7 +10,7 @@ import numpy as np
 from hiwe.geometry.rotations import rot_about
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task
-from hiwe.types import Plan
+from hiwe.types import Evaluation, Plan
 
 _Z = np.array([0.0, 0.0, 1.0])
 #: Stand: outer size (x, y, z), wall and floor thickness, metres.
@@ -114,8 +114,5 @@ class TakeUmbrella(Task):
             f"move {g[0]:.4f} {g[1]:.4f} {g[2] + 0.22:.4f} linear",
         ])
 
-    def evaluate(self, world: World) -> dict:
-        lifted = float(self.pose_of(world, "umbrella")[0][2]) - self._z0
-        ok = lifted >= self.LIFT
-        return {"success": bool(ok), "lifted_m": lifted,
-                "reason": "" if ok else f"umbrella lifted {lifted * 100:.1f} cm < {self.LIFT * 100:.0f} cm"}
+    def evaluate(self, world: World) -> Evaluation:
+        return self.lifted_evaluation(world, "umbrella", self._z0, self.LIFT, "umbrella")

@@ -11,7 +11,7 @@ from hiwe.planning.skills._lines import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.articulated import in_front_view, joint_q, robot_clearance, set_joint_q
 from hiwe.tasks.base import Task
-from hiwe.types import Plan
+from hiwe.types import Evaluation, Plan
 
 #: Bottle: body radius and top, shoulder radius and top, neck radius and top, metres (RLBench: ~7.5 cm x 30 cm).
 BODY_R, BODY_TOP = 0.0375, 0.20
@@ -132,18 +132,12 @@ class OpenWine(Task):
         self.settle(world)
         self._z0 = float(self.pose_of(world, "wine cap")[0][2])
 
-    def evaluate(self, world: World) -> dict:
-        z = float(self.pose_of(world, "wine cap")[0][2])
-        lifted = z - self._z0
-        ok = self.released and lifted >= self.LIFT
-        reasons = []
-        if not self.released:
-            reasons.append(f"cap turned {np.rad2deg(self.max_turn):.0f} deg, not past "
-                           f"{np.rad2deg(RELEASE_ANGLE):.0f} deg: still on the thread")
-        if lifted < self.LIFT:
-            reasons.append(f"cap raised {lifted * 100:.1f} cm < {self.LIFT * 100:.1f} cm")
-        return {"success": bool(ok), "released": self.released, "turn_deg": float(np.rad2deg(self.max_turn)),
-                "lifted_m": lifted, "reason": "; ".join(reasons)}
+    def evaluate(self, world: World) -> Evaluation:
+        unscrewed = ("unscrewed", self.released, f"cap turned {np.rad2deg(self.max_turn):.0f} deg, not past "
+                     f"{np.rad2deg(RELEASE_ANGLE):.0f} deg: still on the thread")
+        lifted_check, lifted = self.lift_check(world, "wine cap", self._z0, self.LIFT, "cap", verb="raised", digits=1)
+        return Evaluation.judge([unscrewed, lifted_check], released=self.released,
+                                turn_deg=float(np.rad2deg(self.max_turn)), lifted_m=lifted)
 
     @staticmethod
     def _start_yaw(world: World, p: np.ndarray) -> float:
