@@ -9,7 +9,7 @@ import pytest
 
 from hiwe.cli import main
 from hiwe.env import TaskEnv
-from hiwe.errors import UnknownNameError
+from hiwe.errors import Failure, UnknownNameError
 from hiwe.perception import POINTERS
 from hiwe.perception.parse import format_object_points, parse_object_points
 from hiwe.pipeline import AgentConfig, HiWEAgent, PlannerConfig, PointerConfig
@@ -66,7 +66,8 @@ def test_out_of_workspace_waypoint_ends_the_episode_at_the_plan_stage(envs, fixe
     name = fixed_planner("open\nmove 0.40 0.00 0.90 approach=down yaw=0\n")
     res, _ = HiWEAgent(AgentConfig(planner=PlannerConfig(backend=name))).run_episode(envs["pick_and_lift"], 0)
     assert not res.success and res.failed_stage == "plan"
-    assert "OutOfWorkspaceError" in res.failure_reason and "z" in res.failure_reason
+    assert res.failure == Failure("plan", "OutOfWorkspaceError", res.failure.message) and "z" in res.failure.message
+    assert res.failure_reason == f"OutOfWorkspaceError: {res.failure.message}"  # the stored form
 
 
 def test_unreachable_target_ends_the_episode_at_the_motion_stage(envs, fixed_planner):
@@ -74,7 +75,7 @@ def test_unreachable_target_ends_the_episode_at_the_motion_stage(envs, fixed_pla
     name = fixed_planner("move 0.75 0.45 0.02 approach=down yaw=0\n")
     res, _ = HiWEAgent(AgentConfig(planner=PlannerConfig(backend=name))).run_episode(envs["pick_and_lift"], 0)
     assert not res.success and res.failed_stage == "motion"
-    assert "IKError" in res.failure_reason
+    assert res.failure.stage == "motion" and res.failure.error_type == "IKError"
 
 
 class _SkyPointer:
@@ -93,7 +94,7 @@ def test_object_with_no_valid_depth_ends_the_episode_at_the_lift_stage(envs, mon
     monkeypatch.setattr(POINTERS, "_targets", {**POINTERS._targets, "sky": _SkyPointer})
     res, _ = HiWEAgent(AgentConfig(pointer=PointerConfig(backend="sky"))).run_episode(envs["pick_and_lift"], 0)
     assert not res.success and res.failed_stage == "lift"
-    assert "no valid depth" in res.failure_reason and "red block" in res.failure_reason
+    assert res.failure.error_type == "LiftingError" and "red block" in res.failure.message
 
 
 def test_unknown_backends_list_the_valid_names():
@@ -123,7 +124,7 @@ def test_cli_unknown_task_lists_valid_names(tmp_path, capsys):
 def test_cli_user_instruction_overrides_the_task(tmp_path, capsys, fixed_planner):
     name = fixed_planner("open\n")
     main(["run", "--task", "pick_and_lift", "--planner.backend", name, "--instruction", "do a little dance",
-          "--video", "false", "--output_dir", str(tmp_path)])
+          "--video", "False", "--output_dir", str(tmp_path)])
     record = json.loads((tmp_path / "pick_and_lift_seed0" / "result.json").read_text())
     assert record["instruction"] == "do a little dance" and record["success"] is False
-    assert record["failure_reason"].startswith("task check failed")
+    assert record["failed_stage"] is None and record["failure_reason"].startswith("task check failed: ")

@@ -1,18 +1,29 @@
 """One exception hierarchy; every error names the stage it belongs to.
 
-An episode that raises a :class:`HiWEError` ends with ``failed_stage = err.stage`` and
-``failure_reason = str(err)``; nothing else is caught broadly.
+An episode that raises a :class:`HiWEError` ends with ``failure = failure_from_exception(err)`` (its stage, its
+class name, its message); nothing else is caught broadly.
 """
 
 from __future__ import annotations
 
-from hiwe.types import Stage
+from dataclasses import dataclass
+
+from hiwe.stages import Stage
 
 
 class HiWEError(Exception):
-    """Base class. ``stage`` is the pipeline stage the error belongs to (None for configuration errors)."""
+    """Base class. ``stage`` is the pipeline stage the error belongs to (None for configuration errors).
+
+    A stage's base class names its stage once, as a class keyword: ``class GraspError(HiWEError, stage=Stage.GRASP)``;
+    its subclasses inherit it.
+    """
 
     stage: Stage | None = None
+
+    def __init_subclass__(cls, *, stage: Stage | None = None, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        if stage is not None:
+            cls.stage = stage
 
 
 class ConfigError(HiWEError, ValueError):
@@ -34,39 +45,39 @@ class MissingDependencyError(ConfigError, ImportError):
     """An optional dependency is not installed; the message holds the install command."""
 
 
-class ObservationError(HiWEError):
+class ObservationError(HiWEError, stage=Stage.OBSERVE):
     """A camera frame is malformed (wrong size, dtype) or missing."""
 
-    stage = Stage.OBSERVE
 
-
-class PointingError(HiWEError):
+class PointingError(HiWEError, stage=Stage.POINT):
     """The pointer returned nothing usable."""
-
-    stage = Stage.POINT
 
 
 class PointParseError(PointingError):
     """A pointer answer could not be parsed into named points."""
 
 
-class LiftingError(HiWEError):
+class LiftingError(HiWEError, stage=Stage.LIFT):
     """Points could not be lifted to 3D (e.g. no valid depth under any point of an object)."""
 
-    stage = Stage.LIFT
 
-
-class PlanningError(HiWEError):
+class PlanningError(HiWEError, stage=Stage.PLAN):
     """The planner produced no valid plan.
 
-    Attributes:
+    Args:
+        message: what is wrong and how to fix it; ``str(err)`` is exactly this.
         step: 1-based plan step the error is about, or None.
         line: 1-based line of the raw answer, or None (text form only).
+
+    Attributes:
+        step: as given.
+        line: as given.
     """
 
-    stage = Stage.PLAN
-    step: int | None = None
-    line: int | None = None
+    def __init__(self, message: str, *, step: int | None = None, line: int | None = None) -> None:
+        super().__init__(message)
+        self.step = step
+        self.line = line
 
 
 class PlanParseError(PlanningError):
@@ -117,16 +128,12 @@ class LLMTruncatedError(LLMError):
     """The answer was cut at the token limit (``finish_reason == "length"``) even with the enlarged budget."""
 
 
-class GraspError(HiWEError):
+class GraspError(HiWEError, stage=Stage.GRASP):
     """No acceptable grasp was found."""
 
-    stage = Stage.GRASP
 
-
-class MotionError(HiWEError):
+class MotionError(HiWEError, stage=Stage.MOTION):
     """Motion generation or execution failed."""
-
-    stage = Stage.MOTION
 
 
 class IKError(MotionError):
@@ -139,3 +146,56 @@ class MotionPlanningError(MotionError):
 
 class ExecutionError(MotionError):
     """The arm did not track the path (stalled, blocked, diverged)."""
+
+
+# --- failures as values ---------------------------------------------------------------------------------------
+#: Failure stages that are not pipeline stages: a configuration error, the task's check alone, a bug (an exception
+#: that is no HiWEError), a worker process that died, an episode that ran past its time limit.
+CONFIG, TASK_CHECK, ERROR, CRASH, TIMEOUT = "config", "task_check", "error", "crash", "timeout"
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Why an episode did not succeed (re-exported by :mod:`hiwe.types`).
+
+    Attributes:
+        stage: a :class:`~hiwe.stages.Stage` value, or one of :data:`CONFIG`, :data:`TASK_CHECK`, :data:`ERROR`,
+            :data:`CRASH`, :data:`TIMEOUT`.
+        error_type: the exception's class name (``"OutOfWorkspaceError"``); ``"task_check"`` when the task's check
+            alone failed.
+        message: ``str(exception)``, the task check's reason, or what happened to the worker.
+    """
+
+    stage: str
+    error_type: str
+    message: str
+
+    @property
+    def failed_stage(self) -> str | None:
+        """The stored ``failed_stage``: the stage, or None when the task check alone failed."""
+        return None if self.stage == TASK_CHECK else self.stage
+
+    @property
+    def reason(self) -> str:
+        """The stored ``failure_reason``: ``"ErrorType: message"``, ``"task check failed: reason"``, or the message
+        of a worker crash / timeout."""
+        if self.stage == TASK_CHECK:
+            return f"task check failed: {self.message}"
+        if self.stage in (CRASH, TIMEOUT):
+            return self.message
+        return f"{self.error_type}: {self.message}"
+
+
+def failure_from_exception(exc: BaseException) -> Failure:
+    """The failure an exception ends an episode with: a :class:`HiWEError`'s stage (``config`` when it has none),
+    ``error`` for any other exception (a bug)."""
+    if isinstance(exc, HiWEError):
+        stage = exc.stage.value if exc.stage is not None else CONFIG
+    else:
+        stage = ERROR
+    return Failure(stage, type(exc).__name__, str(exc))
+
+
+def task_check_failure(reason: str) -> Failure:
+    """The failure of an episode that raised nothing but whose task check (``evaluate()``) failed."""
+    return Failure(TASK_CHECK, TASK_CHECK, reason)

@@ -26,6 +26,10 @@ from enum import Enum
 
 import numpy as np
 
+from hiwe.errors import Failure as Failure  # re-exported: the failure an EpisodeResult carries
+from hiwe.errors import ObservationError
+from hiwe.stages import Stage as Stage  # re-exported: ``from hiwe.types import Stage`` keeps working
+
 
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.asarray(a)
@@ -56,8 +60,6 @@ class CameraFrame:
     id_to_name: dict[int, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        from hiwe.errors import ObservationError  # errors imports this module
-
         if np.ndim(self.depth) != 2:
             raise ObservationError(f"camera {self.name}: depth must be (H, W), got shape {np.shape(self.depth)}")
         h, w = self.depth.shape
@@ -144,7 +146,6 @@ class SceneObject:
     colors: np.ndarray | None = None
 
 
-
 @dataclass(frozen=True)
 class Workspace:
     """Axis-aligned box the end effector must stay in, world frame, metres."""
@@ -152,10 +153,18 @@ class Workspace:
     low: tuple[float, float, float] = (0.05, -0.45, 0.0)
     high: tuple[float, float, float] = (0.75, 0.45, 0.60)
 
-    def contains(self, p: np.ndarray, tol: float = 1e-9) -> bool:
-        """True when the (3,) point lies inside the box (borders included)."""
+    def outside_axis(self, p: np.ndarray, tol: float = 1e-9) -> int | None:
+        """The first axis (0 = x, 1 = y, 2 = z) on which the (3,) point ``p`` (world frame, metres) lies outside
+        the box grown by ``tol`` metres (a NaN coordinate counts as outside), or None when it lies inside."""
         p = np.asarray(p, dtype=float)
-        return bool(np.all(p >= np.asarray(self.low) - tol) and np.all(p <= np.asarray(self.high) + tol))
+        for k in range(3):
+            if not self.low[k] - tol <= p[k] <= self.high[k] + tol:
+                return k
+        return None
+
+    def contains(self, p: np.ndarray, tol: float = 1e-9) -> bool:
+        """True when the (3,) point lies inside the box (borders included, grown by ``tol`` metres)."""
+        return self.outside_axis(p, tol) is None
 
 
 @dataclass(frozen=True)
@@ -314,18 +323,6 @@ class Trajectory:
     planning_time_s: float = 0.0
 
 
-class Stage(str, Enum):
-    """The pipeline stages, in order. Failures and timings are keyed by these."""
-
-    OBSERVE = "observe"
-    POINT = "point"
-    LIFT = "lift"
-    PLAN = "plan"
-    GRASP = "grasp"
-    MOTION = "motion"
-    EVALUATE = "evaluate"
-
-
 @dataclass(frozen=True)
 class Evaluation:
     """A task's judgement of the current simulator state (the outcome stage's value).
@@ -377,8 +374,7 @@ class EpisodeResult:
         seed: episode seed.
         instruction: the instruction used.
         success: the task's success check.
-        failed_stage: the stage that failed (None on success or when the task check alone failed).
-        failure_reason: a human-readable reason, or "" on success.
+        failure: why it did not succeed (the stage, the error type, the message); None on success.
         timings_s: stage -> wall seconds spent in it (summed over calls).
         sim_time_s: simulated seconds executed.
         config: the run's configuration, as plain data.
@@ -389,12 +385,21 @@ class EpisodeResult:
     seed: int
     instruction: str
     success: bool
-    failed_stage: str | None
-    failure_reason: str
+    failure: Failure | None
     timings_s: dict[str, float]
     sim_time_s: float = 0.0
     config: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+
+    @property
+    def failed_stage(self) -> str | None:
+        """The stage that failed (None on success or when the task check alone failed), as stored in records."""
+        return self.failure.failed_stage if self.failure is not None else None
+
+    @property
+    def failure_reason(self) -> str:
+        """``"ErrorType: message"`` or ``"task check failed: reason"``; "" on success (as stored in records)."""
+        return self.failure.reason if self.failure is not None else ""
 
 
 @dataclass

@@ -7,36 +7,54 @@ motion stack; it reads true object poses and is never part of the agent.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
+from hiwe.artefacts import write_episode_artefacts
 from hiwe.env import TaskEnv
-from hiwe.errors import HiWEError
+from hiwe.errors import HiWEError, failure_from_exception, task_check_failure
 from hiwe.motion.plan_executor import MotionConfig, execute_plan
 
 
-def run_reference(env: TaskEnv, seed: int, motion: MotionConfig | None = None) -> dict:
+def run_reference(env: TaskEnv, seed: int, motion: MotionConfig | None = None, *,
+                  out_dir: str | Path | None = None, video: bool = False) -> dict:
     """Reset ``env`` with ``seed``, execute the task's reference plan, and judge it.
 
+    Args:
+        env: the task environment.
+        seed: episode seed.
+        motion: the motion stack's options (default: the agent's).
+        out_dir: when given, the returned record is also written there as ``result.json``
+            (:func:`hiwe.artefacts.write_episode_artefacts`), with its ``artefacts``.
+        video: with ``out_dir``, also record the front camera (every 25 physics steps) as ``episode.mp4``.
+
     Returns:
-        ``{"task", "seed", "grasp_mode", "success", "failed_stage", "reason", "wall_s", "sim_s", "plan"}``.
+        ``{"task", "seed", "grasp_mode", "success", "failed_stage", "reason", "wall_s", "sim_s", "plan"}``
+        (plain JSON data): ``failed_stage`` and ``reason`` are those of the episode's :class:`~hiwe.errors.Failure`
+        (:func:`~hiwe.errors.failure_from_exception`, :func:`~hiwe.errors.task_check_failure`); None and "" on
+        success.
     """
     env.reset(seed)
     t0, sim0 = time.perf_counter(), env.world.data.time
-    failed, reason, plan_text = None, "", ""
+    failure, plan_text = None, ""
+    frames: list[np.ndarray] | None = [] if out_dir is not None and video else None
+    on_step = (lambda w: frames.append(w.render_rgb("front"))) if frames is not None else None
     try:
         plan = env.task.reference_plan(env.world)
         plan_text = plan.raw_text
-        execute_plan(env.world, plan, motion, rng=np.random.default_rng(seed))
+        execute_plan(env.world, plan, motion, rng=np.random.default_rng(seed), on_step=on_step)
     except HiWEError as e:
-        failed = e.stage.value if e.stage is not None else "config"
-        reason = f"{type(e).__name__}: {e}"
+        failure = failure_from_exception(e)
     ev = env.evaluate()
-    ok = ev.success and failed is None
-    if failed is None and not ok:
-        reason = f"task check failed: {ev.reason}"
-    return {
+    ok = ev.success and failure is None
+    if failure is None and not ok:
+        failure = task_check_failure(ev.reason)
+    record = {
         "task": env.task.name, "seed": int(seed), "grasp_mode": env.world.config.grasp_mode, "success": ok,
-        "failed_stage": failed, "reason": reason, "wall_s": time.perf_counter() - t0,
-        "sim_s": float(env.world.data.time - sim0), "plan": plan_text,
+        "failed_stage": failure.failed_stage if failure else None, "reason": failure.reason if failure else "",
+        "wall_s": time.perf_counter() - t0, "sim_s": float(env.world.data.time - sim0), "plan": plan_text,
     }
+    if out_dir is not None:
+        write_episode_artefacts(out_dir, record=record, video_frames=frames, points=False)
+    return record
