@@ -4,7 +4,10 @@ the paper's tables and plots.
 - :mod:`hiwe.eval.config`: :class:`EvalConfig` and how seed groups map to episode seeds.
 - :mod:`hiwe.eval.presets`: the paper's ablation tables as named presets (:data:`PRESETS`).
 - :mod:`hiwe.eval.store`: the append-only, fsync'ed JSONL store, keyed by (config hash, task, seed, episode).
-- :mod:`hiwe.eval.runner`: :func:`run_eval` (resume, progress, local processes / Ray / inline).
+- :mod:`hiwe.eval.runner`: :func:`run_eval` (the matrix of work items, resume, progress).
+- :mod:`hiwe.eval.backends`: where episodes run: one ``ExecutionBackend`` interface; local processes (pebble), Ray,
+  inline.
+- :mod:`hiwe.eval.records`: the work item and the stored record (frozen dataclasses, to/from JSON).
 - :mod:`hiwe.eval.worker`: one episode in a worker, every failure recorded.
 - :mod:`hiwe.eval.summary`, :mod:`hiwe.eval.report`: tables (Markdown, CSV) and plots (PNG).
 - :mod:`hiwe.eval.cli`: the ``hiwe eval`` and ``hiwe report`` subcommands.

@@ -47,39 +47,64 @@ def _fmt(x: float | None) -> str:
     return "" if x is None else f"{x:.4f}"
 
 
+def _variant_cells(s: Summary, h: str) -> list[tuple]:
+    """(task, cell) of each task variant ``h`` ran, in task order."""
+    return [(t, c) for t in s.tasks if (c := s.cells.get((h, t))) is not None]
+
+
+def _success_rows(s: Summary):
+    for h, lab in s.variants:
+        for t, c in _variant_cells(s, h):
+            yield [lab, h, t, _fmt(c.mean), _fmt(c.std), len(c.rates), c.n_episodes]
+        a = s.average[h]
+        yield [lab, h, "task average", _fmt(a.mean), _fmt(a.std), len(a.rates), a.n_episodes]
+
+
+def _write_rows(path: Path, header: list[str], rows) -> Path:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+    return path
+
+
 def write_csv(s: Summary, out: Path) -> list[Path]:
     """The three CSV files; returns their paths."""
-    p1, p2, p3 = out / "success.csv", out / "success_by_seed.csv", out / "failures.csv"
-    with open(p1, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["variant", "config_hash", "task", "mean_pct", "std_pct", "seed_groups", "episodes"])
-        for h, lab in s.variants:
-            for t in s.tasks:
-                c = s.cells.get((h, t))
-                if c is not None:
-                    w.writerow([lab, h, t, _fmt(c.mean), _fmt(c.std), len(c.rates), c.n_episodes])
-            a = s.average[h]
-            w.writerow([lab, h, "task average", _fmt(a.mean), _fmt(a.std), len(a.rates), a.n_episodes])
-    with open(p2, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["variant", "config_hash", "task", "seed", "episodes", "successes", "success_pct"])
-        for h, lab in s.variants:
-            for t in s.tasks:
-                c = s.cells.get((h, t))
-                for seed in (sorted(c.rates) if c else []):
-                    w.writerow([lab, h, t, seed, c.episodes[seed], c.successes[seed], _fmt(c.rates[seed])])
     cats = [c for c in FAILURE_CATEGORIES] + [c for c in s.categories() if c not in FAILURE_CATEGORIES]
-    with open(p3, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["variant", "config_hash", "task", "episodes", "successes"] + cats)
-        for h, lab in s.variants:
-            for t in s.tasks:
-                c = s.cells.get((h, t))
-                if c is None:
-                    continue
-                fc = s.failures[(h, t)]
-                w.writerow([lab, h, t, c.n_episodes, sum(c.successes.values())] + [fc.get(k, 0) for k in cats])
-    return [p1, p2, p3]
+    by_seed = ([lab, h, t, seed, c.episodes[seed], c.successes[seed], _fmt(c.rates[seed])]
+               for h, lab in s.variants for t, c in _variant_cells(s, h) for seed in sorted(c.rates))
+    failures = ([lab, h, t, c.n_episodes, sum(c.successes.values())] + [s.failures[(h, t)].get(k, 0) for k in cats]
+                for h, lab in s.variants for t, c in _variant_cells(s, h))
+    return [
+        _write_rows(out / "success.csv", ["variant", "config_hash", "task", "mean_pct", "std_pct", "seed_groups",
+                                          "episodes"], _success_rows(s)),
+        _write_rows(out / "success_by_seed.csv", ["variant", "config_hash", "task", "seed", "episodes", "successes",
+                                                  "success_pct"], by_seed),
+        _write_rows(out / "failures.csv", ["variant", "config_hash", "task", "episodes", "successes"] + cats,
+                    failures),
+    ]
+
+
+def _annotate(ax, bars, values: list, fmt) -> None:
+    """Write each bar's value (``fmt(value)``) above it; a NaN value has no bar and no label."""
+    for b, v in zip(bars, values):
+        if v != v:
+            continue
+        ax.annotate(fmt(v), (b.get_x() + b.get_width() / 2, v), ha="center", va="bottom", fontsize=7,
+                    xytext=(0, 2), textcoords="offset points")
+
+
+def _finish(plt, fig, ax, columns: list[str], ylabel: str, title: str, n_variants: int, path: Path) -> Path:
+    """Label the grouped-bar axes (one group per column), add a legend for several variants, save to ``path``."""
+    ax.set_xticks(range(len(columns)), [c.replace("_", " ") for c in columns], rotation=30, ha="right")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    if n_variants > 1:
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def plot_success(s: Summary, path: Path) -> Path:
@@ -97,21 +122,9 @@ def plot_success(s: Summary, path: Path) -> Path:
         means = [c.mean if c is not None and c.rates else float("nan") for c in cells]  # NaN: not run, no bar
         errs = [(c.std or 0.0) if c is not None else 0.0 for c in cells]
         bars = ax.bar(x + (i - (nv - 1) / 2) * width, means, width, yerr=errs, capsize=3, label=lab)
-        for b, m in zip(bars, means):
-            if m != m:
-                continue
-            ax.annotate(f"{m:.0f}", (b.get_x() + b.get_width() / 2, m), ha="center", va="bottom", fontsize=7,
-                        xytext=(0, 2), textcoords="offset points")
-    ax.set_xticks(x, [c.replace("_", " ") for c in cols], rotation=30, ha="right")
-    ax.set_ylabel("success rate %")
+        _annotate(ax, bars, means, lambda m: f"{m:.0f}")
     ax.set_ylim(0, 110)
-    ax.set_title("Success per task (mean ± std over seed groups)")
-    if nv > 1:
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(plt, fig, ax, cols, "success rate %", "Success per task (mean ± std over seed groups)", nv, path)
 
 
 def plot_failures(s: Summary, path: Path) -> Path:
@@ -127,18 +140,8 @@ def plot_failures(s: Summary, path: Path) -> Path:
     for i, (h, lab) in enumerate(s.variants):
         counts = [sum(s.failures[(h, t)].get(c, 0) for t in s.tasks if (h, t) in s.failures) for c in cats]
         bars = ax.bar(x + (i - (nv - 1) / 2) * width, counts, width, label=lab)
-        for b, n in zip(bars, counts):
-            ax.annotate(str(n), (b.get_x() + b.get_width() / 2, n), ha="center", va="bottom", fontsize=7,
-                        xytext=(0, 2), textcoords="offset points")
-    ax.set_xticks(x, [c.replace("_", " ") for c in cats], rotation=30, ha="right")
-    ax.set_ylabel("failed episodes")
-    ax.set_title(f"Failures by stage ({s.n_records} episodes)")
-    if nv > 1:
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+        _annotate(ax, bars, counts, str)
+    return _finish(plt, fig, ax, cats, "failed episodes", f"Failures by stage ({s.n_records} episodes)", nv, path)
 
 
 def render(results: str | Path, out_dir: str | Path | None = None,

@@ -6,9 +6,11 @@ disk, and at worst one half-written last line, which the next open cuts off. Onl
 writes; an exclusive ``flock`` on ``results.jsonl.lock`` keeps a second run off the same store (the kernel drops
 the lock when its holder dies, so a killed run never blocks its resume).
 
-Keys: ``record["key"]`` (:func:`hiwe.eval.config.episode_key`). :meth:`ResultStore.load` keeps one record per key
-(the last one: a record is appended again for a key only when ``--retry_errors`` reruns an error), so reruns and
-resumes never count an episode twice.
+Lines: :meth:`hiwe.eval.records.EpisodeRecord.to_json` (read back with ``EpisodeRecord.from_json``); readers take
+plain dicts, so older runs and partial records keep reading. Keys: ``record["key"]``
+(:func:`hiwe.eval.config.episode_key`). :func:`latest_by_key` keeps one record per key (the last one: a record is
+appended again for a key only when ``--retry_errors`` reruns an error), so reruns and resumes never count an episode
+twice.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from hiwe.errors import ConfigError
+from hiwe.eval.records import EpisodeRecord
 
 RESULTS_FILE = "results.jsonl"
 
@@ -139,8 +142,11 @@ class ResultStore:
     def __len__(self) -> int:
         return len(self.records)
 
-    def append(self, record: dict) -> None:
-        """Write ``record`` (must hold ``key``) durably: one line, flushed and fsync'ed."""
+    def append(self, record: EpisodeRecord | dict) -> None:
+        """Write ``record`` (an :class:`~hiwe.eval.records.EpisodeRecord`, or a dict holding ``key``) durably: one
+        line, flushed and fsync'ed. :attr:`records` keeps it as the JSON dict."""
+        if isinstance(record, EpisodeRecord):
+            record = record.to_json()
         if "key" not in record:
             raise ValueError("a record needs a 'key'")
         line = json.dumps(to_jsonable(record), separators=(",", ":"), allow_nan=False) + "\n"
