@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hiwe.geometry.rotations import gripper_rotation
+from hiwe.geometry.top_down import top_down_yaw
 from hiwe.planning.prompt import (
     EXAMPLE_PLAN,
     build_messages,
@@ -18,7 +19,6 @@ from hiwe.planning.prompt import (
     system_prompt,
 )
 from hiwe.planning.protocol import parse_plan
-from hiwe.planning.rules import top_down_yaw
 from hiwe.types import Workspace
 
 

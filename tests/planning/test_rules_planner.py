@@ -9,9 +9,10 @@ import pytest
 
 from hiwe.errors import OutOfWorkspaceError, PlanningError
 from hiwe.geometry.rotations import APPROACH_DIRECTIONS, gripper_rotation
+from hiwe.geometry.top_down import top_down_yaw
 from hiwe.planning import make_planner
+from hiwe.planning.instruction import parse_instruction
 from hiwe.planning.protocol import parse_plan
-from hiwe.planning.rules import parse_instruction, top_down_yaw
 from hiwe.types import GripperCommand, Plan, Waypoint, Workspace
 
 PICK_AND_LIFT = [

@@ -32,7 +32,7 @@ from hiwe.errors import OutOfWorkspaceError, PlanningError, PlanValidationError
 from hiwe.geometry.camera import deproject, project
 from hiwe.geometry.image_view import view_of, with_view
 from hiwe.geometry.lifting import depth_at
-from hiwe.planning.prompt import EXAMPLE_PLAN, example_scene, subsample_points
+from hiwe.planning.prompt import EXAMPLE_PLAN, example_scene, listed_count, obstacle_lines, subsample_points
 from hiwe.planning.protocol import MAX_WAYPOINTS, parse_plan, plan_to_text
 from hiwe.types import ImageScene, ImageView, Plan, SceneDescription, Waypoint, Workspace
 
@@ -93,7 +93,7 @@ def describe_scene_2d(scene: ImageScene, *, max_points_per_object: int = 8, max_
             lines += [f'{i}. "{name}"', "   no pixels"]
             continue
         shown = _subsample_uv(uv, max_points_per_object)
-        count = f"{len(uv)} pixels" if len(shown) == len(uv) else f"{len(shown)} of {len(uv)} pixels"
+        count = listed_count(len(shown), len(uv), "pixels")
         lo, hi = uv.min(axis=0), uv.max(axis=0)
         lines += [
             f'{i}. "{name}"',
@@ -108,15 +108,7 @@ def describe_scene_2d(scene: ImageScene, *, max_points_per_object: int = 8, max_
         ouv = ouv[inside]
     else:
         ouv = np.zeros((0, 2))
-    if len(ouv) == 0:
-        lines.append("Obstacles: none detected.")
-    elif max_obstacle_points == 0:
-        lines.append(f"Obstacles: {len(ouv)} pixels on other surfaces (not listed).")
-    else:
-        shown = _subsample_uv(ouv, max_obstacle_points)
-        head = f"{len(ouv)} pixels" if len(shown) == len(ouv) else f"{len(shown)} of {len(ouv)} pixels"
-        lines.append(f"Obstacles (pixels on other objects and surfaces, the table excluded; {head}):")
-        lines.append(", ".join(_px(p) for p in shown))
+    lines += obstacle_lines(ouv, max_obstacle_points, "pixels", _subsample_uv, _px)
     return "\n".join(lines)
 
 
@@ -154,24 +146,18 @@ def lift_image_plan(plan: Plan, scene: ImageScene, *, object_names: list[str] | 
         k += 1
         u, v, z = (float(c) for c in st.position)
         if not (0 <= u <= w - 1 and 0 <= v <= h - 1):
-            e = OutOfWorkspaceError(f"step {i}: waypoint {k} is at pixel ({u:.1f}, {v:.1f}), outside the "
-                                    f"{w} x {h} image (u from 0 to {w - 1}, v from 0 to {h - 1})")
-            e.step = i
-            raise e
+            raise OutOfWorkspaceError(f"step {i}: waypoint {k} is at pixel ({u:.1f}, {v:.1f}), outside the "
+                                      f"{w} x {h} image (u from 0 to {w - 1}, v from 0 to {h - 1})", step=i)
         p = lift_pixel(view, np.array([u, v]))
         if p is None:
-            e = PlanValidationError(f"step {i}: waypoint {k} is at pixel ({u:.1f}, {v:.1f}), where the camera "
-                                    f"sees no surface (no depth); put it on an object or the table")
-            e.step = i
-            raise e
+            raise PlanValidationError(f"step {i}: waypoint {k} is at pixel ({u:.1f}, {v:.1f}), where the camera "
+                                      f"sees no surface (no depth); put it on an object or the table", step=i)
         steps.append(replace(st, position=np.array([p[0], p[1], z])))
     lifted = Plan(tuple(steps), plan.raw_text)
     try:
         out = parse_plan(plan_to_text(lifted), scene.workspace, max_waypoints=MAX_WAYPOINTS, object_names=object_names)
     except PlanningError as err:  # same class, same step; the line refers to the lifted text, so it is dropped
-        e2 = type(err)(f"after lifting the pixels to 3D: {err}")
-        e2.step, e2.line = err.step, None
-        raise e2 from err
+        raise type(err)(f"after lifting the pixels to 3D: {err}", step=err.step) from err
     return Plan(out.steps, plan.raw_text)
 
 

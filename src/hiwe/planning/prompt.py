@@ -9,6 +9,7 @@ protocol of :mod:`hiwe.planning.protocol`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import lru_cache
 from typing import Literal
 
@@ -68,12 +69,45 @@ def _workspace_line(ws: Workspace) -> str:
     return ", ".join(f"{a} from {_f(lo)} to {_f(hi)}" for a, lo, hi in zip("xyz", ws.low, ws.high))
 
 
+def listed_count(shown: int, total: int, unit: str) -> str:
+    """``"12 points"`` when all ``total`` are listed, else ``"8 of 12 points"`` (``unit``: points, pixels)."""
+    return f"{total} {unit}" if shown == total else f"{shown} of {total} {unit}"
+
+
+def obstacle_lines(
+    points: np.ndarray,
+    max_listed: int,
+    unit: str,
+    subsample: Callable[[np.ndarray, int], np.ndarray],
+    fmt: Callable[[np.ndarray], str],
+) -> list[str]:
+    """The obstacle paragraph of a scene description, in any coordinates.
+
+    Args:
+        points: (N, D) obstacle points (world metres for the 3D scene, (u, v) pixels for the image scene).
+        max_listed: the most points listed (0: only their number, the "w/o obstacle" ablation).
+        unit: what a point is called in the text (``"points"``, ``"pixels"``).
+        subsample: picks ``max_listed`` of the points (:func:`subsample_points` or its pixel version).
+        fmt: writes one point.
+    """
+    if len(points) == 0:
+        return ["Obstacles: none detected."]
+    if max_listed == 0:
+        return [f"Obstacles: {len(points)} {unit} on other surfaces (not listed)."]
+    shown = subsample(points, max_listed)
+    head = listed_count(len(shown), len(points), unit)
+    return [
+        f"Obstacles ({unit} on other objects and surfaces, the table excluded; {head}):",
+        ", ".join(fmt(p) for p in shown),
+    ]
+
+
 def _object_block(i: int, obj: SceneObject, max_points: int) -> list[str]:
     pts = np.asarray(obj.points, dtype=float).reshape(-1, 3)
     if len(pts) == 1:  # e.g. the "one_point" ablation: no extent to report
         return [f'{i}. "{obj.name}"', f"   one point: {_pt(pts[0])} (its size is not known)"]
     shown = subsample_points(pts, max_points)
-    count = f"{len(pts)} points" if len(shown) == len(pts) else f"{len(shown)} of {len(pts)} points"
+    count = listed_count(len(shown), len(pts), "points")
     c, e = np.asarray(obj.center, dtype=float), np.asarray(obj.extent, dtype=float)
     return [
         f'{i}. "{obj.name}"',
@@ -112,15 +146,8 @@ def describe_scene(scene: SceneDescription, *, max_points_per_object: int = 8, m
         lines += _object_block(i, obj, max_points_per_object)
     obs = np.asarray(scene.obstacles, dtype=float).reshape(-1, 3)
     lines.append("")
-    if len(obs) == 0:
-        lines.append("Obstacles: none detected.")
-    elif max_obstacle_points == 0:
-        lines.append(f"Obstacles: {len(obs)} points on other surfaces (not listed).")
-    else:
-        shown = subsample_points(obs, max_obstacle_points)
-        head = f"{len(obs)} points" if len(shown) == len(obs) else f"{len(shown)} of {len(obs)} points"
-        lines.append(f"Obstacles (points on other objects and surfaces, the table excluded; {head}):")
-        lines.append(", ".join(_pt(p) for p in shown))
+    lines += obstacle_lines(obs, max_obstacle_points, "points", subsample_points, _pt)
+    if len(obs) and max_obstacle_points > 0:
         lo, hi = obs.min(axis=0), obs.max(axis=0)
         lines.append(
             f"Obstacle points span x {_f(lo[0])} to {_f(hi[0])}, y {_f(lo[1])} to {_f(hi[1])}, "

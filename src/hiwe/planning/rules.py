@@ -5,7 +5,7 @@ workspace) and the instruction, writes its plan as protocol *text* (with comment
 with :func:`hiwe.planning.protocol.parse_plan`, so it is an exact drop-in for a language-model planner. It never
 sees the simulator.
 
-Skills (the instruction picks one; see :func:`parse_instruction`):
+Skills (the instruction picks one; see :func:`hiwe.planning.instruction.parse_instruction`):
 
 - **pick-and-lift** ("pick up the red block and lift it up to the target", "grasp the red block to the target",
   "lift the red block up to the target", "pick up the red cup"): open, go 0.10 m above the object's top, descend
@@ -22,8 +22,9 @@ Geometry (world frame = robot base frame, metres; z up, table top z = 0):
   above the table; objects are assumed to rest on the table (the visible points rarely reach an object's bottom),
   so the carried block's bottom is ``grasp_z`` below the TCP;
 - grasp xy = the object's bounding-box centre (a cup is grasped on its rim, on the side facing the robot);
-- yaw of a top-down grasp: :func:`top_down_yaw`, the finger-closing direction along which the points' horizontal
-  extent is smallest, so that the fingers close across the object's narrower side (HGM refines the grasp anyway).
+- yaw of a top-down grasp: :func:`hiwe.geometry.top_down.top_down_yaw`, the finger-closing direction along which
+  the points' horizontal extent is smallest, so that the fingers close across the object's narrower side (HGM
+  refines the grasp anyway).
 
 Every waypoint comes from the scene, never from numbers in the instruction, and must lie inside the workspace:
 nothing is clamped; a target outside raises :class:`hiwe.errors.OutOfWorkspaceError`.
@@ -31,164 +32,18 @@ nothing is clamped; a target outside raises :class:`hiwe.errors.OutOfWorkspaceEr
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
 from hiwe.errors import ConfigError, OutOfWorkspaceError, PlanningError
+from hiwe.geometry.top_down import top_down_yaw, top_down_yaw_closing
 from hiwe.planning.base import Planner, register_planner
-from hiwe.planning.protocol import MAX_WAYPOINTS, parse_plan
+from hiwe.planning.instruction import NOUNS, name_words, parse_instruction, resolve_object
+from hiwe.planning.protocol import MAX_WAYPOINTS, move_line, parse_plan
 from hiwe.registry import Registry
 from hiwe.types import Plan, SceneDescription, SceneObject
-
-#: Colour words (RLBench's 20 colours and a few common ones).
-COLOURS = frozenset(
-    "red maroon lime green blue navy yellow cyan magenta silver gray grey orange olive purple teal azure violet rose "
-    "black white pink brown".split()
-)
-
-#: word -> the kind of object it names.
-NOUNS = {"block": "block", "cube": "block", "brick": "block", "cup": "cup", "mug": "cup", "target": "target"}
-
-PUT_VERBS = frozenset("slide push put place cover move set drop bring shove".split())
-PICK_VERBS = frozenset("pick grasp lift grab raise take hold".split())
-
-_SKILLS_HELP = (
-    "pick-and-lift ('pick up / grasp / lift the <colour> block or cup'), "
-    "put ('slide / push / put / place the <colour> block onto the target')"
-)
-
-
-@dataclass(frozen=True)
-class Mention:
-    """An object mentioned in an instruction: its kind (``block``, ``cup``, ``target``) and colour word, if any."""
-
-    kind: str
-    colour: str | None
-    word: str
-
-    def __str__(self) -> str:
-        return f"{self.colour} {self.word}" if self.colour else self.word
-
-
-@dataclass(frozen=True)
-class Intent:
-    """What :func:`parse_instruction` understood.
-
-    Attributes:
-        skill: ``"pick_and_lift"`` or ``"put"``.
-        obj: the object to move.
-        target: where to put it (``put`` only), else None.
-    """
-
-    skill: str
-    obj: Mention
-    target: Mention | None
-
-
-def _mentions(words: list[str]) -> list[Mention]:
-    out = []
-    for i, w in enumerate(words):
-        if w in NOUNS:
-            colour = words[i - 1] if i > 0 and words[i - 1] in COLOURS else None
-            out.append(Mention(NOUNS[w], colour, w))
-    return out
-
-
-def parse_instruction(instruction: str) -> Intent:
-    """Map an instruction to a skill and the objects it names.
-
-    ``put`` needs a put-like verb (slide, push, put, place, cover, move, ...), a block or cup, and a target;
-    ``pick_and_lift`` needs a pick-like verb (pick, grasp, lift, ...) and a block or cup (a "target" it lifts *to*
-    is ignored: lifting is the task). Numbers and anything else in the instruction are ignored.
-
-    Raises:
-        PlanningError: no skill fits; the message lists what was understood.
-    """
-    words = re.findall(r"[a-z]+", instruction.lower())
-    mentions = _mentions(words)
-    movable = next((m for m in mentions if m.kind in ("block", "cup")), None)
-    target = next((m for m in mentions if m.kind == "target"), None)
-    put_verbs = sorted(set(words) & PUT_VERBS)
-    pick_verbs = sorted(set(words) & PICK_VERBS)
-    if movable is not None and target is not None and put_verbs:
-        return Intent("put", movable, target)
-    if movable is not None and pick_verbs:
-        return Intent("pick_and_lift", movable, None)
-    raise PlanningError(
-        f"rules planner: cannot map the instruction {instruction!r} to a skill (understood: actions "
-        f"{put_verbs + pick_verbs or 'none'}, objects {[str(m) for m in mentions] or 'none'}); it knows "
-        f"{_SKILLS_HELP}"
-    )
-
-
-def _name_words(name: str) -> list[str]:
-    return re.findall(r"[a-z]+", name.lower())
-
-
-def resolve_object(mention: Mention, scene: SceneDescription) -> SceneObject:
-    """The scene object a mention refers to.
-
-    An object matches when its name holds a word of the mention's kind (``block`` also matches ``cube``...). With a
-    colour, the one matching object of that colour is taken, or else the one matching object with no colour in its
-    name. Without a colour, exactly one object may match.
-
-    Raises:
-        PlanningError: none or several objects match; the message lists the scene's objects.
-    """
-    known = ", ".join(repr(o.name) for o in scene.objects) or "none"
-    cands = [o for o in scene.objects if any(NOUNS.get(w) == mention.kind for w in _name_words(o.name))]
-    if mention.colour is not None:
-        exact = [o for o in cands if mention.colour in _name_words(o.name)]
-        if not exact:
-            exact = [o for o in cands if not set(_name_words(o.name)) & COLOURS]
-        cands = exact
-    if len(cands) == 1:
-        return cands[0]
-    if not cands:
-        raise PlanningError(
-            f"rules planner: the instruction names the {mention}, but no scene object is it; objects: {known}"
-        )
-    raise PlanningError(
-        f"rules planner: the instruction's {mention!s} could be any of {[o.name for o in cands]}; name it by colour"
-    )
-
-
-def _fold_yaw(deg: float) -> float:
-    """A finger-closing yaw folded into [-90, 90) (closing along c and -c is the same grasp)."""
-    return float((deg + 90.0) % 180.0 - 90.0)
-
-
-def top_down_yaw(points: np.ndarray, step_deg: float = 1.0) -> tuple[float, float]:
-    """Yaw (degrees, [-90, 90)) of a top-down grasp whose fingers close across the points' narrowest horizontal side.
-
-    With approach ``down``, yaw A closes the fingers along (sin A, cos A, 0) (see
-    :func:`hiwe.geometry.rotations.gripper_rotation`). The closing direction chosen minimises the points' extent
-    along it (a rotating-calipers width over a ``step_deg`` grid); for an elongated object this is its minor axis,
-    and unlike the principal axes it is well defined for a square block. Ties go to the yaw nearest 0.
-
-    Args:
-        points: (N, 3) world-frame points, metres.
-
-    Returns:
-        ``(yaw_deg, width)``: the yaw and the points' extent along the closing direction, metres.
-    """
-    xy = np.asarray(points, dtype=float).reshape(-1, 3)[:, :2]
-    xy = xy - xy.mean(axis=0)
-    yaws = np.arange(-90.0, 90.0, step_deg)
-    dirs = np.column_stack([np.sin(np.deg2rad(yaws)), np.cos(np.deg2rad(yaws))])
-    proj = xy @ dirs.T
-    widths = proj.max(axis=0) - proj.min(axis=0)
-    ties = np.flatnonzero(widths <= widths.min() + 1e-4)
-    best = ties[np.argmin(np.abs(yaws[ties]))]
-    return float(yaws[best]), float(widths[best])
-
-
-def _yaw_closing_along(u: np.ndarray) -> float:
-    """The top-down yaw whose finger-closing direction is the horizontal vector ``u``."""
-    return _fold_yaw(float(np.rad2deg(np.arctan2(u[0], u[1]))))
 
 
 @dataclass(frozen=True)
@@ -200,16 +55,6 @@ class _Grasp:
     note: str
 
 
-def _f(x: float) -> str:
-    s = f"{float(x):.3f}"
-    return "0.000" if s == "-0.000" else s
-
-
-def _yaw(x: float) -> str:
-    s = f"{float(x):.1f}"
-    return "0.0" if s == "-0.0" else s
-
-
 def _move(
     xy: np.ndarray,
     z: float,
@@ -219,15 +64,12 @@ def _move(
     grasp: str | None = None,
     note: str = "",
 ) -> str:
-    parts = ["move", _f(xy[0]), _f(xy[1]), _f(z)]
-    if yaw is not None:
-        parts += ["approach=down", f"yaw={_yaw(yaw)}"]
-    if linear:
-        parts.append("linear")
-    if grasp is not None:
-        parts.append(f'grasp="{grasp}"')
-    line = " ".join(parts)
-    return f"{line}   # {note}" if note else line
+    """A ``move`` line to (xy, z) to the millimetre; a yaw makes it top-down (``approach=down``), written without
+    a sign on a yaw that rounds to zero; no yaw keeps the orientation."""
+    if yaw is not None and f"{float(yaw):.1f}" == "-0.0":
+        yaw = 0.0
+    approach = None if yaw is None else "down"
+    return move_line((xy[0], xy[1], z), approach=approach, yaw=yaw, linear=linear, grasp=grasp, note=note, decimals=3)
 
 
 class RuleSkill(Protocol):
@@ -369,24 +211,25 @@ class RulesPlanner(Planner):
     def _check_inside(obj: SceneObject, scene: SceneDescription) -> None:
         ws = scene.workspace
         c = np.asarray(obj.center, dtype=float)
-        for k, axis in enumerate("xyz"):
-            if not ws.low[k] <= c[k] <= ws.high[k]:
-                raise OutOfWorkspaceError(
-                    f"rules planner: {obj.name!r} (centre {axis} = {c[k]:.3f} m) lies outside the workspace, whose "
-                    f"{axis} range is [{ws.low[k]:.3f}, {ws.high[k]:.3f}] m; it cannot be reached"
-                )
+        k = ws.outside_axis(c, tol=0.0)
+        if k is not None:
+            axis = "xyz"[k]
+            raise OutOfWorkspaceError(
+                f"rules planner: {obj.name!r} (centre {axis} = {c[k]:.3f} m) lies outside the workspace, whose "
+                f"{axis} range is [{ws.low[k]:.3f}, {ws.high[k]:.3f}] m; it cannot be reached"
+            )
 
     def _grasp(self, obj: SceneObject) -> _Grasp:
         pts = np.asarray(obj.points, dtype=float).reshape(-1, 3)
         top = float(pts[:, 2].max())
         centre = np.asarray(obj.center, dtype=float)[:2]
-        if any(NOUNS.get(w) == "cup" for w in _name_words(obj.name)):
+        if any(NOUNS.get(w) == "cup" for w in name_words(obj.name)):
             # a cup is wider than the open fingers: pinch its rim on the side facing the robot base
             radius = float(max(np.asarray(obj.extent, dtype=float)[:2])) / 2
             toward_base = -centre / np.linalg.norm(centre) if np.linalg.norm(centre) > 1e-6 else np.array([-1.0, 0.0])
             xy = centre + toward_base * max(radius - 0.01, 0.0)
             z = max(top - 0.02, self.min_grasp_z)
-            return _Grasp(xy, z, _yaw_closing_along(toward_base), top, "rim grasp, fingers close radially")
+            return _Grasp(xy, z, top_down_yaw_closing(toward_base), top, "rim grasp, fingers close radially")
         yaw, width = top_down_yaw(pts)
         z = max(top - self.typical_height / 2, self.min_grasp_z)
         return _Grasp(centre, z, yaw, top, f"fingers close across the narrow side ({width:.3f} m)")
@@ -461,7 +304,7 @@ class RulesPlanner(Planner):
         back = float(-proj.min())  # centre to the back face, along the push
         top = float(pts[:, 2].max())
         z = max(top / 2, self.min_grasp_z)
-        yaw = _yaw_closing_along(np.array([-u[1], u[0]]))  # fingers side by side, facing the push
+        yaw = top_down_yaw_closing(np.array([-u[1], u[0]]))  # fingers side by side, facing the push
         start = bxy - u * (back + self.push_standoff)
         end = txy - u * (back + 0.01)  # the fingers' front (~1 cm ahead of the TCP) leaves the block centred
         return [

@@ -7,7 +7,7 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
-from hiwe.planning.skills._lines import move_line
+from hiwe.planning.protocol import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.articulated import in_front_view, joint_q, robot_clearance, set_joint_q
 from hiwe.tasks.base import Task

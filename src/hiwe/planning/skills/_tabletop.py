@@ -12,7 +12,8 @@ from collections.abc import Iterable
 import numpy as np
 
 from hiwe.errors import PlanningError
-from hiwe.planning.skills._lines import move_line
+from hiwe.geometry.top_down import top_down_yaw_closing
+from hiwe.planning.protocol import move_line
 from hiwe.types import SceneDescription, SceneObject
 
 
@@ -37,17 +38,37 @@ def find_object(scene: SceneDescription, nouns: Iterable[str], what: str) -> Sce
     raise PlanningError(f"rules planner: {[o.name for o in cands]} could each be the {what}")
 
 
-def top_down_yaw_closing(closing: np.ndarray) -> float:
-    """Top-down yaw (degrees, folded into [-90, 90)) whose fingers close along the horizontal ``closing``."""
-    return float((np.rad2deg(np.arctan2(closing[0], closing[1])) + 90.0) % 180.0 - 90.0)
-
-
 def move(p: np.ndarray, **options) -> str:
     """One ``move`` line with positions to the millimetre (3 decimals), as
-    :func:`hiwe.planning.skills._lines.move_line` writes it: TCP ``p`` in the world frame, metres; ``approach`` a
+    :func:`hiwe.planning.protocol.move_line` writes it: TCP ``p`` in the world frame, metres; ``approach`` a
     name or a vector; the yaw from ``closing`` (the finger-closing direction) or in degrees; None for both keeps
     the current orientation."""
     return move_line(p, decimals=3, **options)
+
+
+def radial_grasp(obj: SceneObject, below_top: float) -> tuple[np.ndarray, float, float]:
+    """A top-down grasp of an upright object ``below_top`` metres under its highest point, above its centre, the
+    fingers closing radially (along the horizontal line from the robot base through the centre).
+
+    Returns:
+        ``(g, yaw, top)``: the (3,) TCP, world frame, metres; the yaw, degrees; the top point's z, metres.
+    """
+    pts = np.asarray(obj.points, dtype=float).reshape(-1, 3)
+    top = float(pts[:, 2].max())
+    xy = np.asarray(obj.center, dtype=float)[:2]
+    radial = xy / np.linalg.norm(xy) if np.linalg.norm(xy) > 1e-6 else np.array([1.0, 0.0])
+    return np.array([xy[0], xy[1], top - below_top]), top_down_yaw_closing(radial), top
+
+
+def pick_from_above(g: np.ndarray, yaw: float, name: str, above: float, notes: tuple[str, str]) -> list[str]:
+    """``open``, a top-down pre-grasp ``above`` metres over the (3,) TCP ``g``, the linear descent to ``g`` that
+    grasps ``name``, ``close``; ``notes`` are the two moves' comments."""
+    return [
+        "open",
+        move(g + [0, 0, above], approach="down", yaw=yaw, note=notes[0]),
+        move(g, approach="down", yaw=yaw, linear=True, grasp=name, note=notes[1]),
+        "close",
+    ]
 
 
 def rectangle_orientation(xy: np.ndarray, step_deg: float = 0.25) -> float:

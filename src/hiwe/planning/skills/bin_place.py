@@ -18,7 +18,8 @@ import re
 import numpy as np
 
 from hiwe.errors import PlanningError
-from hiwe.planning.rules import RulesPlanner, _move
+from hiwe.planning.rules import RulesPlanner
+from hiwe.planning.skills._tabletop import move
 from hiwe.types import SceneDescription, SceneObject
 
 
@@ -81,10 +82,10 @@ class BinPlaceSkill:
         moved = float(np.linalg.norm(place - np.asarray(marker.center)[:2]))
         return [f"# put {obj.name!r} into the bin on {marker.name!r} (place point {moved:.3f} m from its centre)"] + \
             planner._pick(obj, g, carry) + [
-                _move(place, carry, note=f"above the place point, carry height {carry:.3f}"),
-                _move(place, place_z, linear=True, note=f"bottom {self.drop:.3f} m above the bin floor"),
+                move((*place, carry), note=f"above the place point, carry height {carry:.3f}"),
+                move((*place, place_z), linear=True, note=f"bottom {self.drop:.3f} m above the bin floor"),
                 "open",
-                _move(place, place_z + planner.retreat_height, linear=True, note="retreat upwards"),
+                move((*place, place_z + planner.retreat_height), linear=True, note="retreat upwards"),
             ]
 
 

@@ -28,8 +28,8 @@ import re
 import numpy as np
 
 from hiwe.errors import PlanningError
+from hiwe.planning.protocol import move_line
 from hiwe.planning.rules import RulesPlanner
-from hiwe.planning.skills._lines import move_line
 from hiwe.types import SceneDescription, SceneObject
 
 _Z = np.array([0.0, 0.0, 1.0])

@@ -22,8 +22,10 @@ import re
 
 import numpy as np
 
-from hiwe.planning.rules import PICK_VERBS, RulesPlanner, _mentions, resolve_object
-from hiwe.planning.skills._tabletop import move, top_down_yaw_closing
+from hiwe.geometry.top_down import top_down_yaw_closing
+from hiwe.planning.instruction import PICK_VERBS, mentions, resolve_object
+from hiwe.planning.rules import RulesPlanner
+from hiwe.planning.skills._tabletop import move
 from hiwe.types import SceneDescription
 
 
@@ -39,7 +41,7 @@ class PickupCupSkill:
     @staticmethod
     def _cup(instruction: str):
         w = re.findall(r"[a-z]+", instruction.lower())
-        cups = [m for m in _mentions(w) if m.kind == "cup"]
+        cups = [m for m in mentions(w) if m.kind == "cup"]
         return cups[0] if cups and set(w) & PICK_VERBS else None
 
     def matches(self, instruction: str, scene: SceneDescription) -> bool:

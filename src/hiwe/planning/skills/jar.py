@@ -16,8 +16,9 @@ import re
 import numpy as np
 
 from hiwe.errors import PlanningError
-from hiwe.planning.rules import RulesPlanner, top_down_yaw
-from hiwe.planning.skills._lines import move_line
+from hiwe.geometry.top_down import top_down_yaw
+from hiwe.planning.protocol import move_line
+from hiwe.planning.rules import RulesPlanner
 from hiwe.types import SceneDescription, SceneObject
 
 

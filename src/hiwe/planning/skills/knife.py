@@ -20,7 +20,14 @@ from __future__ import annotations
 import numpy as np
 
 from hiwe.planning.rules import RulesPlanner
-from hiwe.planning.skills._tabletop import find_object, move, rectangle_orientation, top_down_yaw_closing, words
+from hiwe.planning.skills._tabletop import (
+    find_object,
+    move,
+    pick_from_above,
+    radial_grasp,
+    rectangle_orientation,
+    words,
+)
 from hiwe.types import SceneDescription
 
 _Z = np.array([0.0, 0.0, 1.0])
@@ -47,12 +54,8 @@ class PutKnifeSkill:
         board = find_object(scene, {"board"}, "chopping board")
         planner._check_inside(knife, scene)
         planner._check_inside(board, scene)
-        kp = np.asarray(knife.points, dtype=float).reshape(-1, 3)
-        top = float(kp[:, 2].max())
+        g, yaw, top = radial_grasp(knife, self.BELOW_TOP)
         kxy = np.asarray(knife.center, dtype=float)[:2]
-        radial = kxy / np.linalg.norm(kxy) if np.linalg.norm(kxy) > 1e-6 else np.array([1.0, 0.0])
-        yaw = top_down_yaw_closing(radial)
-        g = np.array([kxy[0], kxy[1], top - self.BELOW_TOP])
         # the block: obstacle points under the knife
         obs = np.asarray(scene.obstacles, dtype=float).reshape(-1, 3)
         near = obs[np.linalg.norm(obs[:, :2] - kxy, axis=1) <= self.NEAR] if len(obs) else obs
@@ -75,12 +78,9 @@ class PutKnifeSkill:
         closing = np.cross(_Z, u)
         return [
             f"# the block's top is at z {block_top:.3f}; the board's long axis ({u[0]:.3f}, {u[1]:.3f})",
-            "open",
-            move(g + [0, 0, self.BELOW_TOP + self.PREGRASP], approach="down", yaw=yaw,
-                 note=f"above the handle (knife top z {top:.3f})"),
-            move(g, approach="down", yaw=yaw, linear=True, grasp=knife.name,
-                 note=f"{self.BELOW_TOP:.3f} m under the top of the handle"),
-            "close",
+            *pick_from_above(g, yaw, knife.name, self.BELOW_TOP + self.PREGRASP,
+                             (f"above the handle (knife top z {top:.3f})",
+                              f"{self.BELOW_TOP:.3f} m under the top of the handle")),
             move(g + [0, 0, pull], linear=True, note=f"pull {pull:.2f} m straight up, out of the block"),
             move(lay + [0, 0, self.RETREAT], approach=u, closing=closing,
                  note="gripper horizontal along the board: the knife hangs along it"),

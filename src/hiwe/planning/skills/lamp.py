@@ -17,8 +17,8 @@ import re
 import numpy as np
 
 from hiwe.errors import PlanningError
+from hiwe.planning.protocol import move_line
 from hiwe.planning.rules import RulesPlanner
-from hiwe.planning.skills._lines import move_line
 from hiwe.types import SceneDescription, SceneObject
 
 #: the closed fingertips reach this far beyond the TCP along the approach, m (the Panda's fingers)

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from hiwe.geometry.top_down import top_down_yaw_closing
 from hiwe.planning.rules import RulesPlanner
-from hiwe.planning.skills._tabletop import find_object, move, rectangle_orientation, top_down_yaw_closing, words
+from hiwe.planning.skills._tabletop import find_object, move, rectangle_orientation, words
 from hiwe.types import SceneDescription
 
 _BOTTLE = {"mustard", "bottle"}

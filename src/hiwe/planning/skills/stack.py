@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import re
 
-from hiwe.planning.rules import RulesPlanner, _mentions, resolve_object
+from hiwe.planning.instruction import mentions, resolve_object
+from hiwe.planning.rules import RulesPlanner
 from hiwe.types import SceneDescription
 
 #: verbs that put one thing on another
@@ -22,7 +23,7 @@ class StackSkill:
 
     def _blocks(self, instruction: str):
         words = re.findall(r"[a-z]+", instruction.lower())
-        blocks = [m for m in _mentions(words) if m.kind == "block"]
+        blocks = [m for m in mentions(words) if m.kind == "block"]
         if not (set(words) & STACK_VERBS) or len(blocks) != 2 or not ({"on", "onto", "atop"} & set(words)):
             return None
         return blocks

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from hiwe.planning.rules import RulesPlanner
-from hiwe.planning.skills._tabletop import move, top_down_yaw_closing, words
+from hiwe.planning.skills._tabletop import move, pick_from_above, radial_grasp, words
 from hiwe.types import SceneDescription
 
 
@@ -38,22 +38,14 @@ class TakeUmbrellaSkill:
     def lines(self, planner: RulesPlanner, scene: SceneDescription) -> list[str]:
         umb = self._umbrella(scene)
         planner._check_inside(umb, scene)
-        pts = np.asarray(umb.points, dtype=float).reshape(-1, 3)
-        top = float(pts[:, 2].max())
-        xy = np.asarray(umb.center, dtype=float)[:2]
+        g, yaw, top = radial_grasp(umb, self.BELOW_TOP)
         stands = [o for o in scene.objects if "stand" in words(o.name)]
         stand_top = float(np.asarray(stands[0].points)[:, 2].max()) if stands else self.DEFAULT_STAND
-        radial = xy / np.linalg.norm(xy) if np.linalg.norm(xy) > 1e-6 else np.array([1.0, 0.0])
-        yaw = top_down_yaw_closing(radial)
-        g = np.array([xy[0], xy[1], top - self.BELOW_TOP])
         lift = stand_top + self.CLEARANCE
         return [
-            "open",
-            move(g + [0, 0, self.BELOW_TOP + self.PREGRASP], approach="down", yaw=yaw,
-                 note=f"above the handle (umbrella top z {top:.3f})"),
-            move(g, approach="down", yaw=yaw, linear=True, grasp=umb.name,
-                 note=f"{self.BELOW_TOP:.3f} m under the top, fingers closing towards the robot"),
-            "close",
+            *pick_from_above(g, yaw, umb.name, self.BELOW_TOP + self.PREGRASP,
+                             (f"above the handle (umbrella top z {top:.3f})",
+                              f"{self.BELOW_TOP:.3f} m under the top, fingers closing towards the robot")),
             move(g + [0, 0, lift], linear=True, note=f"lift {lift:.2f} m: the stand is {stand_top:.2f} m tall"),
         ]
 

@@ -23,8 +23,8 @@ import numpy as np
 
 from hiwe.errors import PlanningError
 from hiwe.geometry.image_view import view_of
+from hiwe.planning.protocol import move_line
 from hiwe.planning.rules import RulesPlanner
-from hiwe.planning.skills._lines import move_line
 from hiwe.types import SceneDescription, SceneObject
 
 #: points keep this far inside an object's outline, m
