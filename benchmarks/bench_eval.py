@@ -44,7 +44,7 @@ def _own_cpu_s() -> float:
 
 def measure(workers: int, tasks: tuple[str, ...], seeds: int, episodes: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="bench_eval_") as d:
-        cfg = EvalConfig(tasks=tasks, seeds=seeds, episodes=episodes, workers=workers, output=d, artefacts="none")
+        cfg = EvalConfig(tasks=tasks, seeds=seeds, episodes=episodes, workers=workers, output_dir=d, artefacts="none")
         load0, busy0, own0 = os.getloadavg()[0], _busy_cpu_s(), _own_cpu_s()
         t0 = time.perf_counter()
         run = run_eval(cfg, progress=False, log=lambda s: None)

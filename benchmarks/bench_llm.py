@@ -34,8 +34,9 @@ from llm_server import ChatServer, handler, ok, to_pixels  # noqa: E402
 
 from _report import git_rev, machine, write_section  # noqa: E402
 from hiwe.env import TaskEnv  # noqa: E402
-from hiwe.pipeline import AgentConfig, HiWEAgent, PlannerConfig  # noqa: E402
+from hiwe.pipeline import AgentConfig, HiWEAgent  # noqa: E402
 from hiwe.planning.base import Planner, make_planner  # noqa: E402
+from hiwe.planning.config import OpenAIPlannerConfig, PlannerConfig  # noqa: E402
 from hiwe.planning.image2d import build_messages_2d  # noqa: E402
 from hiwe.planning.prompt import build_messages  # noqa: E402
 
@@ -133,8 +134,8 @@ def main() -> None:
                     txt = "\n".join(ln.split("#")[0].rstrip() for ln in txt.splitlines())
                     answer = "PLAN:\n" + (to_pixels(txt, sc) if ablation == "2d" else txt)
                     state.default = lambda body, ans=answer: ok(ans)
-                    cfg = PlannerConfig(backend="openai", model="bench", base_url=state.base_url, cache=False,
-                                        ablation=ablation)
+                    cfg = PlannerConfig(backend="openai", openai=OpenAIPlannerConfig(
+                        model="bench", base_url=state.base_url, cache=False, ablation=ablation))
                     res, _ = HiWEAgent(AgentConfig(planner=cfg)).run_episode(envs[t], seed)
                     n += 1
                     ok_n += res.success

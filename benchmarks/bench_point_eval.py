@@ -3,7 +3,8 @@ set (held-out test split), its generation speed, and the ``qwen`` backend's per-
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_point_eval.py [--scenes 20] [--runs 3] [--write BENCHMARKS.md]
 
-- Oracle: as ``hiwe point-eval --pointer oracle`` (told each sample's target; points from its ground-truth mask).
+- Oracle: as ``hiwe point-eval --pointer.backend oracle`` (told each sample's target; points from its
+  ground-truth mask).
 - Chance floor: 5 points drawn uniformly over the image (seeded); its score is about the mean target-mask area.
 - Tiny Qwen2.5-VL (random weights, 19.6 M parameters, the real offline Qwen tokenizer): the whole ``qwen`` code
   path (PIL preprocessing, generate, parse) on the CPU. Its answers are gibberish, so it scores 0 with every
@@ -116,7 +117,7 @@ def main() -> None:
             f"Command: `python benchmarks/bench_point_eval.py --scenes {args.scenes} --runs {args.runs}"
             f"{' --tasks ' + args.tasks if args.tasks else ''} --write BENCHMARKS.md` (commit {git_rev()}). "
             f"Machine: {machine()}.",
-            f"Equivalent CLI for the oracle: `hiwe point-eval --pointer oracle --scenes {args.scenes} --runs "
+            f"Equivalent CLI for the oracle: `hiwe point-eval --pointer.backend oracle --scenes {args.scenes} --runs "
             f"{args.runs}{' --tasks ' + args.tasks if args.tasks else ''}`.",
             "",
             "Metric: % of predicted points inside the target mask (points outside the image and failed answers "
@@ -133,8 +134,9 @@ def main() -> None:
             "perception result. The chance floor (5 uniform random points) is about the mean mask area fraction.",
             f"- `qwen` backend, tiny random Qwen2.5-VL (code path only, not a model): {qwen_line}.",
             "- No real VLM weights can be downloaded on this machine: PointVLM / Qwen-VL / GPT-4o figures are for "
-            "users who have them (`hiwe point-eval --pointer qwen --model DIR`, `--pointer openai --model NAME "
-            "--base_url URL`; `--dataset roborefit|where2place --path DIR` for the public sets).",
+            "users who have them (`hiwe point-eval --pointer.backend qwen --pointer.qwen.model DIR`, "
+            "`--pointer.backend openai --pointer.openai.model NAME --pointer.openai.base_url URL`; "
+            "`--dataset roborefit|where2place --path DIR` for the public sets).",
             f"- Python {platform.python_version()}.",
         ])
         write_section(args.write, "point_eval", body)

@@ -46,7 +46,7 @@ def main() -> int:
     t0 = time.perf_counter()
     if not a.report_only:
         rc = hiwe_main(["eval", "--tasks", "all", "--seeds", str(a.seeds), "--episodes", str(a.episodes),
-                        "--workers", str(a.workers), "--output", a.output])
+                        "--workers", str(a.workers), "--output_dir", a.output])
         if rc not in (0, 1):
             return rc
     wall = time.perf_counter() - t0

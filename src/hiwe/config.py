@@ -1,141 +1,103 @@
-"""Configuration: dataclasses, from which the CLI flags and the YAML form are both derived.
+"""Configuration plumbing: the command line and YAML files, both from the configuration dataclasses.
 
-One flag per field, dotted for nesting: ``--planner.backend rules``, ``--hgm.collision_filter false``; a YAML file
-(``--config run.yaml``) holds the same tree (``planner: {backend: rules}``). Command-line flags override the file.
+The flags come from `tyro <https://brentyi.github.io/tyro/>`_ (pinned in pyproject.toml): one flag per dataclass
+field, dotted for nesting, the field's docstring as its help and its default shown once (``--planner.backend
+openai --planner.openai.model deepseek-reasoner --hgm.use_rgb False``). tyro was chosen over draccus because it
+passes a string flag through as the string typed (draccus reads every value as YAML, so ``--instruction yes``
+would become ``True``), parses ``tuple[str, ...]`` fields as lists (``--tasks put_block push_block``), types
+``Literal`` fields as choices and exposes its parse failures to a hook, which this module turns into one-line
+errors naming the flag.
+
+A YAML file (``--config run.yaml``) holds the same tree (``planner: {backend: openai, openai: {model: m}}``); it is
+turned into the same flags, placed before the command line's, so flags override the file and the file is checked
+by the same parser (an unknown key is an error naming it).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import types
-import typing
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import yaml
 
 from hiwe.errors import ConfigError
 
-_MISSING = object()
+T = TypeVar("T")
 
 
-def _resolve(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
-
-
-def _is_dataclass_type(tp: Any) -> bool:
-    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
-
-
-def _base_type(tp: Any) -> tuple[Any, bool]:
-    """(type without Optional, whether None is allowed)."""
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        return (args[0] if len(args) == 1 else str), True
-    return tp, False
-
-
-def _parse_bool(s: str) -> bool:
-    v = s.strip().lower()
-    if v in ("1", "true", "yes", "on"):
-        return True
-    if v in ("0", "false", "no", "off"):
-        return False
-    raise argparse.ArgumentTypeError(f"expected true/false, got {s!r}")
-
-
-def _converter(tp: Any):
-    base, optional = _base_type(tp)
-
-    def conv(s: str):
-        if optional and s.strip().lower() in ("none", "null"):
-            return None
-        if base is bool:
-            return _parse_bool(s)
-        if typing.get_origin(base) is tuple:
-            inner = typing.get_args(base)[0] if typing.get_args(base) else str
-            return tuple(inner(x) for x in s.split(",") if x.strip())
-        return base(s)
-
-    conv.__name__ = getattr(base, "__name__", str(base))
-    return conv
-
-
-def add_arguments(parser: argparse.ArgumentParser, cls: type, prefix: str = "") -> None:
-    """Add one ``--prefix.field`` flag per (nested) dataclass field; defaults are left unset (None)."""
-    hints = _resolve(cls)
-    for f in dataclasses.fields(cls):
-        tp = hints[f.name]
-        name = f"{prefix}{f.name}"
-        if _is_dataclass_type(tp):
-            add_arguments(parser, tp, prefix=f"{name}.")
-            continue
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
-        doc = (f.metadata or {}).get("help", "")
-        parser.add_argument(f"--{name}", dest=name, type=_converter(tp), default=None, metavar=_converter(tp).__name__,
-                            help=f"{doc} (default: {default})".strip())
-
-
-def _set_nested(tree: dict, dotted: str, value: Any) -> None:
-    keys = dotted.split(".")
-    for k in keys[:-1]:
-        tree = tree.setdefault(k, {})
-    tree[keys[-1]] = value
-
-
-def from_dict(cls: type, data: dict | None) -> Any:
-    """Build dataclass ``cls`` from a (nested) dict; unknown keys are a ConfigError naming the valid ones."""
-    data = dict(data or {})
-    hints = _resolve(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(data) - names
-    if unknown:
-        raise ConfigError(f"unknown option(s) {sorted(unknown)} for {cls.__name__}; valid: {sorted(names)}")
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in data:
-            continue
-        tp, v = hints[f.name], data[f.name]
-        if _is_dataclass_type(tp):
-            kwargs[f.name] = from_dict(tp, v)
-        elif typing.get_origin(_base_type(tp)[0]) is tuple and isinstance(v, list):
-            kwargs[f.name] = tuple(v)
+def tree_to_args(tree: dict, prefix: str = "") -> list[str]:
+    """Flags that say what the (nested) mapping ``tree`` says: ``{"hgm": {"use_rgb": False}}`` ->
+    ``["--hgm.use_rgb", "False"]``; lists become several values, None becomes ``None``."""
+    if not isinstance(tree, dict):
+        raise ConfigError(f"expected a mapping{f' at {prefix[:-1]!r}' if prefix else ''}, got {tree!r}")
+    args: list[str] = []
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            args += tree_to_args(value, f"{name}.")
+        elif isinstance(value, (list, tuple)):
+            args += [f"--{name}", *(str(v) for v in value)]
         else:
-            kwargs[f.name] = v
-    return cls(**kwargs)
+            args += [f"--{name}", str(value)]
+    return args
 
 
-def from_args(cls: type, ns: argparse.Namespace, config_file: str | Path | None = None) -> Any:
-    """Build ``cls`` from a YAML file (optional) overridden by the parsed flags."""
-    tree: dict = {}
-    if config_file:
-        tree = yaml.safe_load(Path(config_file).read_text()) or {}
-        if not isinstance(tree, dict):
-            raise ConfigError(f"{config_file}: expected a mapping at the top level")
-    field_names = _flag_names(cls)
-    for name in field_names:
-        v = getattr(ns, name, None)
-        if v is not None:
-            _set_nested(tree, name, v)
-    return from_dict(cls, tree)
+def _one_line(event: Any) -> None:
+    """tyro's parse-failure hook: raise a one-line ConfigError naming the flag (other events print tyro's box)."""
+    from tyro import _errors as te  # tyro's documented hook (private module: tyro is pinned exactly)
+
+    arg = getattr(event, "argument", None)
+    flag = arg.display_name() if arg is not None else None
+    if isinstance(event, te.InvalidChoice):
+        choices = ", ".join(str(c) for c in (arg.lowered.choices or ()))
+        raise ConfigError(f"{flag}: invalid choice {event.value!r}; valid: {choices}")
+    if isinstance(event, te.InstantiationFailure):
+        raise ConfigError(f"{flag}: {event.message}" if flag and not event.message.startswith("--") else event.message)
+    if isinstance(event, te.UnrecognizedArgs):
+        raise ConfigError(f"unrecognized arguments: {' '.join(event.tokens)} (--help lists the options)")
+    if isinstance(event, te.BadValue):
+        raise ConfigError(f"{flag}: a value is missing")
 
 
-def _flag_names(cls: type, prefix: str = "") -> list[str]:
-    hints = _resolve(cls)
-    out = []
-    for f in dataclasses.fields(cls):
-        if _is_dataclass_type(hints[f.name]):
-            out += _flag_names(hints[f.name], f"{prefix}{f.name}.")
-        else:
-            out.append(f"{prefix}{f.name}")
-    return out
+def parse(cls: type[T], args: Sequence[str], *, prog: str | None = None, description: str | None = None) -> T:
+    """``cls`` from command-line ``args`` (``--config FILE`` first loads a YAML file of the same tree).
+
+    Raises:
+        ConfigError: a bad flag or value, an unknown option in the file, or a value out of its range (a
+            one-line message naming the flag).
+    """
+    import tyro
+    from tyro import _errors as te
+
+    args = list(args)
+    if "--config" in args:
+        i = args.index("--config")
+        if i + 1 >= len(args):
+            raise ConfigError("--config: give a YAML file")
+        path = Path(args[i + 1])
+        if not path.is_file():
+            raise ConfigError(f"--config {path}: no such file")
+        tree = yaml.safe_load(path.read_text()) or {}
+        args = tree_to_args(tree) + args[:i] + args[i + 2:]
+    with te.on_parse_error(_one_line):
+        try:
+            return tyro.cli(cls, args=args, prog=prog, description=description,
+                            use_underscores=True, config=(tyro.conf.FlagConversionOff,))
+        except ConfigError:
+            raise
+        except ValueError as e:  # a dataclass's own check outside tyro's hook
+            raise ConfigError(str(e)) from None
+
+
+def from_dict(cls: type[T], data: dict | None) -> T:
+    """``cls`` from a (nested) mapping, through the same parser as the command line (unknown keys are errors)."""
+    return parse(cls, tree_to_args(dict(data or {})))
 
 
 def to_dict(obj: Any) -> dict:
-    """A dataclass as plain data (tuples as lists), for JSON results and YAML files."""
+    """A configuration dataclass as plain data (tuples as lists), for JSON results and YAML files."""
 
     def conv(v: Any) -> Any:
         if dataclasses.is_dataclass(v):
@@ -147,3 +109,60 @@ def to_dict(obj: Any) -> dict:
         return v
 
     return conv(obj)
+
+
+def with_options(config: T, options: dict[str, Any], *, what: str) -> T:
+    """``config`` (a dataclass) with the fields in ``options`` replaced.
+
+    Raises:
+        ConfigError: an option that is not a field (the message lists the fields).
+    """
+    names = [f.name for f in dataclasses.fields(config)]  # type: ignore[arg-type]
+    unknown = sorted(set(options) - set(names))
+    if unknown:
+        raise ConfigError(f"{what} has no option(s) {', '.join(unknown)}; its options are: {', '.join(names)}")
+    return dataclasses.replace(config, **options) if options else config  # type: ignore[type-var]
+
+
+def check_sections(stage: Any, name: str) -> None:
+    """Refuse a stage config whose backend sections other than the selected one are set away from their defaults.
+
+    ``stage`` has a ``backend`` field and one dataclass field per built-in backend, named like it.
+
+    Raises:
+        ConfigError: naming the section and the selected backend.
+    """
+    for f in dataclasses.fields(stage):
+        value = getattr(stage, f.name)
+        if f.name == stage.backend or not dataclasses.is_dataclass(value):
+            continue
+        if value != type(value)():
+            changed = [g.name for g in dataclasses.fields(value) if getattr(value, g.name) != g.default]
+            raise ConfigError(f"--{name}.{f.name}.{changed[0] if changed else ''} is set, but --{name}.backend is "
+                              f"{stage.backend!r}: set --{name}.backend {f.name} to use it")
+
+
+def set_path(config: T, dotted: str, value: Any, *, what: str = "override") -> T:
+    """``config`` with the field at ``dotted`` (``"hgm.use_rgb"``) set to ``value``; the nested dataclasses are
+    rebuilt with :func:`dataclasses.replace`, so their checks run again.
+
+    A stage option that is not a field of the stage config but of its selected backend's section
+    (``planner.ablation`` with ``planner.backend = openai``) sets that section's field.
+
+    Raises:
+        ConfigError: no such option (the message names it and lists the options there).
+    """
+    head, _, rest = dotted.partition(".")
+    names = [f.name for f in dataclasses.fields(config)]  # type: ignore[arg-type]
+    if head not in names:
+        section = getattr(config, "backend", None)
+        if rest == "" and section in names:  # an option of the selected backend
+            return set_path(config, f"{section}.{head}", value, what=what)
+        raise ConfigError(f"{what} sets {dotted!r}, but there is no option {head!r} here (options: "
+                          f"{', '.join(names)}); this needs a feature that is not available in this configuration")
+    if not rest:
+        return dataclasses.replace(config, **{head: tuple(value) if isinstance(value, list) else value})
+    inner = getattr(config, head)
+    if not dataclasses.is_dataclass(inner):
+        raise ConfigError(f"{what} sets {dotted!r}, but {head!r} is not a section")
+    return dataclasses.replace(config, **{head: set_path(inner, rest, value, what=what)})  # type: ignore[type-var]

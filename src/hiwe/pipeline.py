@@ -7,7 +7,6 @@ raised by a stage ends the episode with that stage and its message recorded; not
 
 from __future__ import annotations
 
-import inspect
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -16,7 +15,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hiwe.env import TaskEnv
-from hiwe.errors import HiWEError, ObservationError, PointingError
+from hiwe.errors import (
+    HiWEError,
+    ObservationError,
+    PointingError,
+    failure_from_exception,
+    task_check_failure,
+)
 from hiwe.geometry.cloud import fuse_frames
 from hiwe.geometry.image_view import image_scene
 from hiwe.geometry.lifting import lift_scene
@@ -24,6 +29,8 @@ from hiwe.grasping.hgm import HGM, HGMConfig
 from hiwe.grasping.refine import grasp_steps, refine_plan
 from hiwe.motion.plan_executor import MotionConfig
 from hiwe.perception import POINTERS
+from hiwe.perception.config import PointerConfig, make_pointer
+from hiwe.planning.config import PlannerConfig
 from hiwe.types import (
     EpisodeArtefacts,
     EpisodeResult,
@@ -35,93 +42,20 @@ from hiwe.types import (
 )
 
 
-@dataclass
-class PointerConfig:
-    """Which pointer, on which camera(s), with which model.
-
-    ``model``, ``base_url``, ``coords`` and ``device`` go to the backend's constructor only when set, so a
-    backend that does not take one says so (ConfigError listing its options).
-    """
-
-    backend: str = field(default="oracle", metadata={"help": "pointer backend: oracle (PRIVILEGED ground "
-                                                             "truth), qwen (local Qwen-VL), openai (endpoint)"})
-    camera: str = field(default="front", metadata={"help": "camera to point on"})
-    cameras: tuple[str, ...] = field(default=(), metadata={
-        "help": "point on each of these cameras and merge the lifted points by object name (comma list; "
-                "empty = camera only)"})
-    n_points: int = field(default=5, metadata={"help": "points per object"})
-    model: str | None = field(default=None, metadata={
-        "help": "qwen: local checkpoint directory; openai: the served model's name"})
-    base_url: str | None = field(default=None, metadata={
-        "help": "openai: endpoint, e.g. http://localhost:8000/v1 (key from OPENAI_API_KEY)"})
-    coords: str | None = field(default=None, metadata={
-        "help": "openai: coordinates asked for (norm1000, qwen2.5, pixel, norm1, percent)"})
-    device: str | None = field(default=None, metadata={"help": "qwen: auto, cpu, cuda"})
-
-    def views(self) -> tuple[str, ...]:
-        """The cameras pointed on, in order."""
-        return tuple(self.cameras) or (self.camera,)
-
-    def backend_options(self) -> dict:
-        """Constructor options for the backend (``n_points`` and whichever of the model options are set)."""
-        opts = {"n_points": self.n_points}
-        for key in ("model", "base_url", "coords", "device"):
-            if getattr(self, key) is not None:
-                opts[key] = getattr(self, key)
-        return opts
-
-
-@dataclass
-class PlannerConfig:
-    """Which planner and its options: ``rules`` (scripted, non-LLM, the offline default) or a 3DLLM backend,
-    ``openai`` (any OpenAI-compatible endpoint: DeepSeek, vLLM, Ollama) or ``hf`` (a local transformers model).
-
-    Fields marked ``agent`` are the agent's; the others go to the backend through ``Planner.from_config``, which
-    passes those its constructor takes and refuses one it does not take that is set away from its default. API
-    keys are never options: they come from the environment (``api_key_env`` names the variable).
-    """
-
-    backend: str = field(default="rules", metadata={
-        "agent": True, "help": "planner backend: rules (scripted, non-LLM), openai (chat endpoint), hf (local model)"})
-    obstacles: bool = field(default=True, metadata={"agent": True, "help": "give the planner obstacle points"})
-    model: str | None = field(default=None, metadata={
-        "help": "model name at the endpoint (openai; default $HIWE_LLM_MODEL) or model directory (hf)"})
-    base_url: str | None = field(default=None, metadata={
-        "help": "OpenAI-compatible endpoint (default $HIWE_LLM_BASE_URL), e.g. https://api.deepseek.com, "
-                "http://localhost:8000/v1 (vLLM), http://localhost:11434/v1 (Ollama)"})
-    api_key_env: str | None = field(default=None, metadata={
-        "help": "environment variable holding the API key (default $HIWE_LLM_API_KEY, then $DEEPSEEK_API_KEY "
-                "for deepseek.com or $OPENAI_API_KEY)"})
-    response_format: str = field(default="text", metadata={
-        "help": "text | json (JSON form in the prompt) | json_object (JSON mode, DeepSeek) | json_schema "
-                "(structured output from the plan schema: vLLM, OpenAI)"})
-    ablation: str = field(default="none", metadata={
-        "help": "planner ablation: none | 2d (plan in front-image pixels, then lift) | one_point | no_obstacles"})
-    temperature: float | None = field(default=None, metadata={
-        "help": "sampling temperature (None: the endpoint's default; greedy for hf)"})
-    max_tokens: int = field(default=8192, metadata={
-        "help": "answer token limit, reasoning included (doubled, up to 4x, to retry a truncated answer)"})
-    plan_retries: int = field(default=2, metadata={
-        "help": "attempts after the first for a rejected, blank or truncated answer (the error is fed back)"})
-    timeout_s: float = field(default=120.0, metadata={"help": "limit of one HTTP request, s (openai)"})
-    max_retries: int = field(default=2, metadata={"help": "HTTP tries after the first on 429/5xx/timeouts (openai)"})
-    retry_backoff_s: float = field(default=1.0, metadata={"help": "first wait between HTTP tries, s; doubles (openai)"})
-    send_seed: bool = field(default=True, metadata={"help": "send a seed drawn from the episode seed"})
-    cache: bool = field(default=True, metadata={
-        "help": "cache answers on disk, keyed by model, messages and parameters (never API keys)"})
-    cache_dir: str | None = field(default=None, metadata={
-        "help": "cache directory (default $HIWE_LLM_CACHE_DIR, else ~/.cache/hiwe/llm)"})
-    device: str = field(default="cpu", metadata={"help": "torch device of the local model (hf)"})
-
-
-@dataclass
+@dataclass(frozen=True)
 class AgentConfig:
-    """The whole agent."""
+    """The whole agent: each stage's own configuration (:mod:`hiwe.perception.config`,
+    :mod:`hiwe.planning.config`, :class:`hiwe.grasping.hgm.HGMConfig`, :class:`hiwe.motion.plan_executor.MotionConfig`).
+    """
 
     pointer: PointerConfig = field(default_factory=PointerConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     hgm: HGMConfig = field(default_factory=HGMConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
+
+    def agent(self) -> AgentConfig:
+        """The agent part alone (a command's configuration extends this class with its own options)."""
+        return AgentConfig(pointer=self.pointer, planner=self.planner, hgm=self.hgm, motion=self.motion)
 
 
 class _Timer:
@@ -157,16 +91,9 @@ class HiWEAgent:
         cfg = self.config.pointer
         if getattr(self._pointer_cls, "name", "") == "oracle":
             # PRIVILEGED: the oracle is told which entities the task considers relevant.
-            return POINTERS.make(cfg.backend, env.task.relevant_objects, **cfg.backend_options())
+            return make_pointer(cfg, env.task.relevant_objects)
         if self._pointer is None:  # a model is loaded once per agent, not per episode
-            opts = cfg.backend_options()
-            try:
-                takes_n = "n_points" in inspect.signature(self._pointer_cls).parameters
-            except (TypeError, ValueError):
-                takes_n = True
-            if not takes_n:  # a pointer without a points-per-object option (the set model options still go)
-                opts.pop("n_points")
-            self._pointer = POINTERS.make(cfg.backend, **opts)
+            self._pointer = make_pointer(cfg)
         return self._pointer
 
     def _point_views(self, pointer, obs: Observation, instruction: str,
@@ -214,7 +141,7 @@ class HiWEAgent:
         rng = np.random.default_rng(seed)
         timer = _Timer()
         art = EpisodeArtefacts()
-        failed_stage, reason = None, ""
+        failure = None
         sim_t0 = env.world.data.time
         world = env.world
 
@@ -247,13 +174,12 @@ class HiWEAgent:
             art.grasps, art.executed_plan = grasps, plan
             self._execute(plan, env, rng, timer, frame_cb, frame_every, art)
         except HiWEError as e:
-            failed_stage = e.stage.value if e.stage is not None else "config"
-            reason = f"{type(e).__name__}: {e}"
+            failure = failure_from_exception(e)
         with timer(Stage.EVALUATE.value):
             ev = env.evaluate()
-        success = ev.success and failed_stage is None
-        if failed_stage is None and not success:
-            reason = f"task check failed: {ev.reason}"
+        success = ev.success and failure is None
+        if failure is None and not success:
+            failure = task_check_failure(ev.reason)
         info = ev.info
         info["grasp_mode"] = env.world.config.grasp_mode
         if art.pointed is not None:
@@ -275,7 +201,7 @@ class HiWEAgent:
             info["segments"] = art.segments
         result = EpisodeResult(
             task=env.task.name, seed=int(seed), instruction=instruction, success=success,
-            failed_stage=failed_stage, failure_reason=reason, timings_s=timer.t,
+            failure=failure, timings_s=timer.t,
             sim_time_s=float(env.world.data.time - sim_t0), info=info,
         )
         return result, art

@@ -91,7 +91,7 @@ def _pid_alive(pid: int) -> bool:
 def test_resume_after_sigkill_loses_and_repeats_nothing(reference, tmp_path):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "hiwe.cli", "eval", *MATRIX, "--workers", "1", "--artefacts", "none",
-           "--output", str(out)]
+           "--output_dir", str(out)]
     env = os.environ | {"MUJOCO_GL": "egl"}
     log = open(tmp_path / "first.log", "w")
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)

@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from hiwe.cli import build_parser, main
-from hiwe.config import from_args
+from hiwe.cli import main, parse_command
 from hiwe.errors import ConfigError
 from hiwe.eval.config import SEED_STRIDE, EvalConfig, config_hash, episode_key, episode_seed
 from hiwe.eval.presets import PRESETS, resolve_tasks, resolve_variants
 from hiwe.eval.report import render
 from hiwe.eval.store import ResultStore, read_records
 from hiwe.eval.summary import summarize, text_report
-from hiwe.pipeline import AgentConfig, PlannerConfig
+from hiwe.pipeline import AgentConfig
+from hiwe.planning.config import PlannerConfig
 
 
 def test_episode_seeds_are_disjoint_per_group_and_reproducible():
@@ -85,17 +85,15 @@ def test_presets_keep_the_run_options_and_the_variant_wins(tmp_path):
     assert vs["HGM w/o 3D point"].agent.hgm.use_points is False
 
 
-def test_planner_presets_need_their_options_or_fail_clearly():
-    has_option = "ablation" in {f.name for f in dataclasses.fields(PlannerConfig)}
-    cfg = EvalConfig(preset="planner-ablation", tasks=("put_block",))
+def test_planner_presets_set_the_llm_backends_ablation_and_the_rules_planner_refuses_them():
+    llm = PlannerConfig(backend="openai")
+    cfg = EvalConfig(preset="planner-ablation", tasks=("put_block",), planner=llm)
     for name, value in (("3DLLM-2D", "2d"), ("3DLLM-1point", "one_point"), ("3DLLM w/o obstacle", "no_obstacles")):
         sub = dataclasses.replace(cfg, variants=(name,))
-        if has_option:
-            assert resolve_variants(sub)[0].agent.planner.ablation == value
-        else:
-            with pytest.raises(ConfigError, match="no option 'ablation'"):
-                resolve_variants(sub)
-    assert resolve_variants(dataclasses.replace(cfg, variants=("3DLLM",)))[0].agent == AgentConfig()
+        assert resolve_variants(sub)[0].agent.planner.openai.ablation == value
+        with pytest.raises(ConfigError, match="no option 'ablation'"):  # rules has no such option
+            resolve_variants(dataclasses.replace(sub, planner=PlannerConfig()))
+    assert resolve_variants(dataclasses.replace(cfg, variants=("3DLLM",)))[0].agent == AgentConfig(planner=llm)
 
 
 def test_preset_tasks_missing_from_the_registry_fail_clearly():
@@ -120,19 +118,18 @@ def test_pointer_preset_has_a_row_per_registered_pointer():
 
 
 def test_cli_flags_come_from_the_dataclass_and_bad_presets_exit_2(tmp_path, capsys):
-    ns = build_parser().parse_args(["eval", "--tasks", "put_block,push_block", "--seeds", "2", "--episodes", "4",
-                                    "--workers", "2", "--hgm.use_rgb", "false", "--output", str(tmp_path)])
-    cfg = from_args(EvalConfig, ns)
+    name, cfg = parse_command(["eval", "--tasks", "put_block", "push_block", "--seeds", "2", "--episodes", "4",
+                               "--workers", "2", "--hgm.use_rgb", "False", "--output_dir", str(tmp_path)])
+    assert name == "eval" and isinstance(cfg, EvalConfig)
     assert cfg.tasks == ("put_block", "push_block") and cfg.seeds == 2 and cfg.workers == 2
     assert cfg.hgm.use_rgb is False
-    assert main(["eval", "--preset", "no-such-preset", "--output", str(tmp_path)]) == 2
+    assert main(["eval", "--preset", "no-such-preset", "--output_dir", str(tmp_path)]) == 2
     assert "unknown preset" in capsys.readouterr().err
-    if "ablation" not in {f.name for f in dataclasses.fields(PlannerConfig)}:
-        assert main(["eval", "--preset", "planner-ablation", "--variants", "3DLLM-2D", "--tasks", "put_block",
-                     "--output", str(tmp_path)]) == 2
-        assert "no option 'ablation'" in capsys.readouterr().err
+    assert main(["eval", "--preset", "planner-ablation", "--variants", "3DLLM-2D", "--tasks", "put_block",
+                 "--output_dir", str(tmp_path)]) == 2
+    assert "no option 'ablation'" in capsys.readouterr().err
     assert not (tmp_path / "results.jsonl").exists() or not read_records(tmp_path)
-    assert main(["eval", "--list-presets"]) == 0
+    assert main(["presets"]) == 0
     assert "hgm-ablation" in capsys.readouterr().out
 
 
@@ -200,5 +197,5 @@ def test_report_writes_markdown_csv_and_pngs_with_the_right_numbers(tmp_path):
         assert px.std() > 10  # something is drawn
     # hiwe report: the same files from the command line
     out = tmp_path / "rep2"
-    assert main(["report", str(tmp_path / "results.jsonl"), "--output", str(out), "--formats", "md,csv"]) == 0
+    assert main(["report", str(tmp_path / "results.jsonl"), "--output_dir", str(out), "--formats", "md", "csv"]) == 0
     assert (out / "report.md").read_text().count("75.00±25.00") == 1 and not (out / "success_per_task.png").exists()

@@ -16,8 +16,8 @@ SIMPLE = "PLAN:\nopen\nmove 0.400 0.000 0.300 approach=down yaw=0\n"
 
 
 def openai_flags(server, *extra: str) -> list[str]:
-    return ["--planner.backend", "openai", "--planner.base_url", server.base_url, "--planner.model", "test-model",
-            "--planner.retry_backoff_s", "0.01", *extra]
+    return ["--planner.backend", "openai", "--planner.openai.base_url", server.base_url, "--planner.openai.model",
+            "test-model", "--planner.openai.retry_backoff_s", "0.01", *extra]
 
 
 @pytest.mark.parametrize("task", TASKS.names())
@@ -36,22 +36,23 @@ def test_plan_command_prints_prompt_answer_reasoning_and_plan(chat_server, capsy
 
 def test_plan_command_shows_rejections_and_writes_json(chat_server, capsys, tmp_path):
     chat_server.script = [ok("PLAN:\nrotate 90"), ok(SIMPLE)]
-    path = tmp_path / "exchange.json"
-    rc = main(["plan", "--task", "pick_and_lift", *openai_flags(chat_server, "--system_prompt", "false",
-                                                                 "--output", str(path))])
+    path = tmp_path / "pick_and_lift_seed0" / "plan.json"
+    rc = main(["plan", "--task", "pick_and_lift", *openai_flags(chat_server, "--system_prompt", "False",
+                                                                 "--output_dir", str(tmp_path))])
     out = capsys.readouterr().out
     assert rc == 0
     assert "--- rejected: UnknownCommandError: step 1 (line 2: 'rotate 90')" in out
-    assert "=== attempt 2 of at most 3" in out and "not shown: --system_prompt false" in out
+    assert "=== attempt 2 of at most 3" in out and "not shown: --system_prompt False" in out
     rec = json.loads(path.read_text())
     assert [a["error"].split(":")[0] for a in rec["attempts"]] == ["UnknownCommandError", ""]
-    assert rec["plan"]["steps"][0] == {"gripper": "open"} and rec["config"]["planner"]["model"] == "test-model"
+    assert rec["plan"]["steps"][0] == {"gripper": "open"}
+    assert rec["config"]["planner"]["openai"]["model"] == "test-model"
     assert API_KEY not in path.read_text()
 
 
 def test_plan_command_without_a_plan_exits_1(chat_server, capsys):
     chat_server.default = lambda body: ok("PLAN:\nmove 0.4 0.0 0.95\n")
-    rc = main(["plan", "--task", "pick_and_lift", *openai_flags(chat_server, "--planner.plan_retries", "1")])
+    rc = main(["plan", "--task", "pick_and_lift", *openai_flags(chat_server, "--planner.openai.plan_retries", "1")])
     out = capsys.readouterr().out
     assert rc == 1 and "=== no plan" in out and "OutOfWorkspaceError" in out
 
@@ -63,5 +64,7 @@ def test_plan_command_with_the_rules_planner(capsys):
 
 
 def test_plan_command_bad_option(capsys):
-    rc = main(["plan", "--task", "pick_and_lift", "--planner.model", "x"])  # rules takes no model
-    assert rc == 2 and "does not take model='x'" in capsys.readouterr().err
+    rc = main(["plan", "--task", "pick_and_lift", "--planner.openai.model", "x"])  # the backend is rules
+    assert rc == 2 and "--planner.openai.model is set, but --planner.backend is 'rules'" in capsys.readouterr().err
+    rc = main(["plan", "--task", "pick_and_lift", "--planner.model", "x"])  # no such option
+    assert rc == 2 and "unrecognized arguments: --planner.model x" in capsys.readouterr().err

@@ -7,8 +7,9 @@ import pytest
 from llm_server import ok, to_pixels
 
 from hiwe.env import TaskEnv
-from hiwe.pipeline import AgentConfig, HiWEAgent, PlannerConfig
+from hiwe.pipeline import AgentConfig, HiWEAgent
 from hiwe.planning.base import Planner
+from hiwe.planning.config import OpenAIPlannerConfig, PlannerConfig
 from hiwe.planning.prompt import build_messages
 from hiwe.types import ImageScene
 
@@ -36,8 +37,8 @@ def env():
 
 
 def openai_agent(server, **kw) -> HiWEAgent:
-    cfg = PlannerConfig(backend="openai", model="deepseek-reasoner", base_url=server.base_url, retry_backoff_s=0.01,
-                        **kw)
+    cfg = PlannerConfig(backend="openai", openai=OpenAIPlannerConfig(
+        model="deepseek-reasoner", base_url=server.base_url, retry_backoff_s=0.01, **kw))
     return HiWEAgent(AgentConfig(planner=cfg))
 
 
@@ -94,7 +95,7 @@ def test_a_plan_rejected_every_time_ends_the_episode_at_the_plan_stage_unexecute
     q0 = env.world.q.copy()
     res, art = agent.run_episode(env, 0)
     assert not res.success and res.failed_stage == "plan"
-    assert "OutOfWorkspaceError" in res.failure_reason and "3 attempts" in res.failure_reason
+    assert res.failure.error_type == "OutOfWorkspaceError" and "3 attempts" in res.failure.message
     assert art.plan is None and "segments" not in res.info  # nothing executed
     np.testing.assert_allclose(env.world.q, q0, atol=1e-3)
     assert len(chat_server.requests) == 3
@@ -105,4 +106,5 @@ def test_an_endpoint_failure_ends_the_episode_at_the_plan_stage(env, chat_server
 
     chat_server.default = lambda body: error(503, "overloaded")
     res, _ = openai_agent(chat_server, cache=False, max_retries=1).run_episode(env, 0)
-    assert res.failed_stage == "plan" and "LLMEndpointError" in res.failure_reason and "503" in res.failure_reason
+    assert res.failure.stage == "plan" and res.failure.error_type == "LLMEndpointError"
+    assert "503" in res.failure.message

@@ -20,8 +20,8 @@ from hiwe.errors import (
     PlanParseError,
     TooManyWaypointsError,
 )
-from hiwe.pipeline import PlannerConfig
 from hiwe.planning.base import make_planner, make_planner_from_config
+from hiwe.planning.config import OpenAIPlannerConfig, PlannerConfig
 from hiwe.planning.protocol import PLAN_JSON_SCHEMA, parse_plan, plan_to_json
 from hiwe.types import GripperCommand
 
@@ -304,8 +304,9 @@ def test_the_key_is_not_in_the_planner_repr(chat_server):
 
 def test_planner_config_reaches_the_backend(chat_server, block_scene, good_plan):
     chat_server.script = [ok(good_plan)]
-    cfg = PlannerConfig(backend="openai", model="cfg-model", base_url=chat_server.base_url, max_tokens=777,
-                        temperature=0.0, cache=False, max_retries=0, timeout_s=3.0)
+    cfg = PlannerConfig(backend="openai", openai=OpenAIPlannerConfig(
+        model="cfg-model", base_url=chat_server.base_url, max_tokens=777, temperature=0.0, cache=False,
+        max_retries=0, timeout_s=3.0))
     p = make_planner_from_config(cfg)
     assert (p.model_name, p.max_tokens, p.temperature, p.max_retries, p.timeout_s, p.cache) == (
         "cfg-model", 777, 0.0, 0, 3.0, None)
@@ -313,13 +314,12 @@ def test_planner_config_reaches_the_backend(chat_server, block_scene, good_plan)
     assert chat_server.bodies[0]["model"] == "cfg-model" and chat_server.bodies[0]["max_tokens"] == 777
 
 
-def test_an_option_the_backend_does_not_take_is_refused():
-    with pytest.raises(ConfigError, match=r"planner 'rules' does not take model='x'"):
-        make_planner_from_config(PlannerConfig(backend="rules", model="x"))
+def test_an_option_of_another_backend_is_refused():
+    with pytest.raises(ConfigError, match=r"--planner.openai.model is set, but --planner.backend is 'rules'"):
+        PlannerConfig(backend="rules", openai=OpenAIPlannerConfig(model="x"))
     assert make_planner_from_config(PlannerConfig()).name == "rules"  # defaults pass silently
-    with pytest.raises(ConfigError, match="does not take device='cuda'"):
-        make_planner_from_config(PlannerConfig(backend="openai", model="m", base_url="http://127.0.0.1:9/v1",
-                                               device="cuda"))
+    with pytest.raises(ConfigError, match="has no option"):
+        make_planner("openai", model="m", base_url="http://127.0.0.1:9/v1", device="cuda")  # an hf option
 
 
 def test_a_missing_client_names_the_install_command(monkeypatch):

@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 
 from hiwe.env import TaskEnv
-from hiwe.errors import PointParseError
+from hiwe.errors import ConfigError, PointParseError
 from hiwe.geometry.lifting import lift_points
 from hiwe.perception import POINTERS
+from hiwe.perception.config import PointerConfig, QwenPointerConfig
 from hiwe.perception.oracle import OraclePointer
-from hiwe.pipeline import AgentConfig, HiWEAgent, PointerConfig
+from hiwe.pipeline import AgentConfig, HiWEAgent
 
 
 @pytest.fixture(scope="module")
@@ -58,14 +59,19 @@ def test_a_failing_view_is_recorded_and_the_others_are_used(env, monkeypatch):
     # Every view failing ends the episode at the point stage with the first view's error.
     cfg = PointerConfig(backend="blind_left", cameras=("left_shoulder",))
     res, _ = HiWEAgent(AgentConfig(pointer=cfg)).run_episode(env, 1)
-    assert res.failed_stage == "point" and "unreadable" in res.failure_reason
+    assert res.failure.stage == "point" and res.failure.error_type == "PointParseError"
 
 
 def test_a_camera_that_is_not_observed_is_an_observation_error(env):
     res, _ = HiWEAgent(AgentConfig(pointer=PointerConfig(cameras=("front", "ceiling")))).run_episode(env, 0)
-    assert res.failed_stage == "observe" and "ceiling" in res.failure_reason
+    assert res.failure.stage == "observe" and res.failure.error_type == "ObservationError"
+    assert "ceiling" in res.failure.message  # names the camera
 
 
 def test_model_options_reach_the_backend_and_wrong_ones_are_config_errors(env):
-    res, _ = HiWEAgent(AgentConfig(pointer=PointerConfig(model="/nowhere"))).run_episode(env, 0)
-    assert res.failed_stage == "config" and "model" in res.failure_reason  # the oracle takes no model
+    with pytest.raises(ConfigError, match="--pointer.qwen.model is set"):  # the oracle takes no model
+        PointerConfig(qwen=QwenPointerConfig(model="/nowhere"))
+    res, _ = HiWEAgent(AgentConfig(pointer=PointerConfig(backend="qwen", qwen=QwenPointerConfig(
+        model="/nowhere")))).run_episode(env, 0)
+    assert res.failure.stage == "config" and res.failure.error_type == "ConfigError"  # no checkpoint there
+    assert "/nowhere" in res.failure.message

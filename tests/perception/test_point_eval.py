@@ -148,7 +148,7 @@ def test_a_where2place_directory_is_read_back(tmp_path):
 
 
 def test_cli_point_eval_with_the_oracle_prints_its_table(tmp_path, capsys):
-    rc = main(["point-eval", "--pointer", "oracle", "--tasks", "pick_and_lift,put_block", "--scenes", "2",
+    rc = main(["point-eval", "--pointer.backend", "oracle", "--tasks", "pick_and_lift", "put_block", "--scenes", "2",
                "--output_dir", str(tmp_path)])
     out = capsys.readouterr().out
     assert rc == 0
@@ -174,7 +174,8 @@ def test_cli_point_eval_of_a_model_on_roborefit_beside_the_oracle(tmp_path, caps
                                                             "depth_path": "", "mask_path":
                                                                 "final_dataset\\testA\\mask\\0.png"}]))
     chat_server.answer = "{box: (250, 250), (750, 750), (100, 100), (1500, 100)}"  # 2 of 4 inside, 1 off-image
-    rc = main(["point-eval", "--pointer", "openai", "--model", "scripted", "--base_url", chat_server.url,
+    rc = main(["point-eval", "--pointer.backend", "openai", "--pointer.openai.model", "scripted",
+               "--pointer.openai.base_url", chat_server.url,
                "--dataset", "roborefit", "--path", str(tmp_path), "--split", "testA", "--runs", "2",
                "--output_dir", str(tmp_path / "out")])
     out = capsys.readouterr().out
@@ -187,8 +188,9 @@ def test_cli_point_eval_bad_input_is_a_clean_error(tmp_path, capsys):
     assert main(["point-eval", "--dataset", "roborefit"]) == 2
     assert "needs --path" in capsys.readouterr().err
     assert main(["point-eval", "--dataset", "coco"]) == 2
-    assert main(["point-eval", "--pointer", "oracle", "--model", "x"]) == 2
-    assert "takes no model options" in capsys.readouterr().err
+    assert "--dataset: invalid choice 'coco'" in capsys.readouterr().err
+    assert main(["point-eval", "--pointer.backend", "oracle", "--pointer.openai.model", "x"]) == 2
+    assert "--pointer.openai.model is set" in capsys.readouterr().err
 
 
 def test_perception_imports_stay_light():

@@ -1,49 +1,42 @@
-"""The ``hiwe eval`` and ``hiwe report`` subcommands (registered by :func:`hiwe.cli.build_parser`).
+"""``hiwe eval``, ``hiwe report`` and ``hiwe presets`` (dispatched by :func:`hiwe.cli.main`).
 
 ``hiwe eval --tasks all --seeds 3 --episodes 25 --pointer.backend oracle --planner.backend rules --workers 2``;
-``hiwe eval --preset hgm-ablation``; ``hiwe eval --backend ray --address auto ...``; ``hiwe report outputs/eval``.
-Flags are derived from :class:`hiwe.eval.config.EvalConfig` (``--config FILE`` gives the same tree as YAML).
+``hiwe eval --preset hgm-ablation``; ``hiwe eval --backend ray --address auto ...``; ``hiwe report outputs/eval``;
+``hiwe presets``. The options of ``hiwe eval`` are the fields of :class:`hiwe.eval.config.EvalConfig`
+(``--config FILE`` gives the same tree as YAML).
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
+from dataclasses import dataclass
+from typing import Annotated, Literal
 
-from hiwe.config import add_arguments, from_args
+import tyro
 
-
-def add_eval_parser(sub: argparse._SubParsersAction) -> None:
-    """Add ``hiwe eval``."""
-    from hiwe.eval.config import EvalConfig
-
-    p = sub.add_parser(
-        "eval", help="evaluate over tasks x seed groups x episodes (resumable, parallel)",
-        description="Run the evaluation matrix, store every episode in OUTPUT/results.jsonl (the same command "
-                    "resumes a killed run), print the paper's tables and write OUTPUT/report.")
-    p.add_argument("--config", help="YAML file with the same options (flags override it)")
-    p.add_argument("--list-presets", action="store_true", help="list the presets and their variants, then exit")
-    add_arguments(p, EvalConfig)  # each flag's help states its default
-    p.set_defaults(func=cmd_eval)
+from hiwe.eval.config import EvalConfig
 
 
-def add_report_parser(sub: argparse._SubParsersAction) -> None:
-    """Add ``hiwe report``."""
-    p = sub.add_parser("report", help="tables (Markdown, CSV) and plots (PNG) of stored results",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("results", help="a run directory (hiwe eval --output) or its results.jsonl")
-    p.add_argument("--output", help="where the files go (default: RESULTS/report)")
-    p.add_argument("--formats", default="md,csv,png", help="comma-separated: md, csv, png")
-    p.set_defaults(func=cmd_report)
+@dataclass(frozen=True)
+class ReportConfig:
+    """Tables (Markdown, CSV) and plots (PNG) of stored results."""
+
+    results: Annotated[str, tyro.conf.Positional]
+    """a run directory (hiwe eval --output_dir) or its results.jsonl"""
+    output_dir: str | None = None
+    """where the files go (default: RESULTS/report)"""
+    formats: tuple[Literal["md", "csv", "png"], ...] = ("md", "csv", "png")
+    """any of: md, csv, png"""
 
 
-def add_parsers(sub: argparse._SubParsersAction) -> None:
-    """Add both subcommands."""
-    add_eval_parser(sub)
-    add_report_parser(sub)
+@dataclass(frozen=True)
+class PresetsConfig:
+    """List the presets (the paper's tables) and their variants."""
 
 
-def _list_presets() -> int:
+
+def cmd_presets(cfg: PresetsConfig) -> int:
+    """``hiwe presets``: each preset, its tasks and its rows."""
     from hiwe.eval.presets import PRESETS
 
     for name in PRESETS.names():
@@ -62,19 +55,16 @@ def _formats_available() -> tuple[str, ...]:
     return ("md", "csv", "png") if importlib.util.find_spec("matplotlib") else ("md", "csv")
 
 
-def cmd_eval(ns: argparse.Namespace) -> int:
-    from hiwe.eval.config import EvalConfig
+def cmd_eval(cfg: EvalConfig) -> int:
+    """``hiwe eval``: run (or resume) the matrix, print the tables, write the report."""
     from hiwe.eval.report import render
     from hiwe.eval.runner import run_eval
     from hiwe.eval.summary import summarize, text_report
 
-    if ns.list_presets:
-        return _list_presets()
-    cfg: EvalConfig = from_args(EvalConfig, ns, ns.config)
     try:
         run = run_eval(cfg)
     except KeyboardInterrupt:
-        print(f"\nhiwe eval: interrupted; finished episodes are stored in {cfg.output}; the same command resumes",
+        print(f"\nhiwe eval: interrupted; finished episodes are stored in {cfg.output_dir}; the same command resumes",
               file=sys.stderr)
         return 130
     if run.records:
@@ -90,12 +80,12 @@ def cmd_eval(ns: argparse.Namespace) -> int:
     return 2 if run.config_errors else 0
 
 
-def cmd_report(ns: argparse.Namespace) -> int:
+def cmd_report(cfg: ReportConfig) -> int:
+    """``hiwe report``: the tables and plots of a stored run."""
     from hiwe.eval.report import load_summary, render
     from hiwe.eval.summary import text_report
 
-    formats = tuple(f.strip() for f in ns.formats.split(",") if f.strip())
-    files = render(ns.results, ns.output, formats=formats)
-    print(text_report(load_summary(ns.results)))
+    files = render(cfg.results, cfg.output_dir, formats=tuple(cfg.formats))
+    print(text_report(load_summary(cfg.results)))
     print("\nwrote: " + ", ".join(str(p) for p in files.values()))
     return 0

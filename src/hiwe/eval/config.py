@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Literal
 
 from hiwe.config import to_dict
 from hiwe.errors import ConfigError
-from hiwe.grasping.hgm import HGMConfig
-from hiwe.pipeline import AgentConfig, MotionConfig, PlannerConfig, PointerConfig
+from hiwe.pipeline import AgentConfig
 
 SEED_STRIDE = 10_000
 BACKENDS = ("local", "ray", "inline")
@@ -56,57 +56,61 @@ def episode_key(cfg_hash: str, task: str, seed: int, episode: int) -> str:
     return f"{cfg_hash}/{task}/{seed}/{episode}"
 
 
-@dataclass
-class EvalConfig:
-    """An evaluation run: which tasks, how many seed groups and episodes, the agent, where and how to run."""
+@dataclass(frozen=True)
+class EvalConfig(AgentConfig):
+    """An evaluation run: the agent (pointer, planner, hgm, motion), which tasks, how many seed groups and
+    episodes, where and how to run."""
 
-    suite: str = field(default="hiwe", metadata={
-        "help": "where the tasks come from: hiwe (HiWE's own) | robosuite (robosuite's, judged by its _check_success)"})
-    tasks: tuple[str, ...] | None = field(default=None, metadata={
-        "help": "comma-separated task names or 'all'; unset: the preset's tasks, else all"})
-    seeds: int = field(default=3, metadata={"help": "seed groups (the paper's '3 seeds')"})
-    episodes: int = field(default=25, metadata={"help": "episodes per task and seed group"})
-    seed_start: int = field(default=0, metadata={"help": "first seed group"})
-    preset: str | None = field(default=None, metadata={
-        "help": "a paper table: main, planner-ablation, hgm-ablation, pointer-ablation (--list-presets)"})
-    variants: tuple[str, ...] | None = field(default=None, metadata={
-        "help": "run only these variants of the preset (comma-separated names)"})
-    name: str | None = field(default=None, metadata={"help": "row label of this configuration (no preset)"})
-    workers: int | None = field(default=None, metadata={
-        "help": "parallel workers; unset: the CPU cores here, or the Ray cluster's CPUs"})
-    backend: str = field(default="local", metadata={
-        "help": "local (worker processes), ray (a Ray cluster), inline (this process, for debugging)"})
-    address: str | None = field(default=None, metadata={
-        "help": "Ray address as ray.init takes it (auto, host:port, ray://...); unset: start a local Ray"})
-    output: str = field(default="outputs/eval", metadata={"help": "run directory (results.jsonl, artefacts, report)"})
-    timeout_s: float = field(default=900.0, metadata={
-        "help": "an episode running longer is killed and recorded as a timeout (0 = never)"})
-    threads_per_worker: int = field(default=0, metadata={
-        "help": "BLAS / llvmpipe threads per worker (0 = CPU cores // workers)"})
-    artefacts: str = field(default="failures", metadata={
-        "help": "save the points picture (and video) of: none, failures, all"})
-    video: bool = field(default=False, metadata={"help": "also save an mp4 of the front camera (slower)"})
-    retry_errors: bool = field(default=False, metadata={
-        "help": "rerun stored episodes whose outcome is an error (exception, crash, timeout)"})
-    grasp_mode: str = field(default="friction", metadata={"help": "friction | attach (RLBench's weld-on-close)"})
-    imports: tuple[str, ...] = field(default=(), metadata={
-        "help": "modules every worker imports first (they register third-party backends)"})
-    pointer: PointerConfig = field(default_factory=PointerConfig)
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
-    hgm: HGMConfig = field(default_factory=HGMConfig)
-    motion: MotionConfig = field(default_factory=MotionConfig)
+    suite: str = "hiwe"
+    """where the tasks come from: hiwe (HiWE's own) | robosuite (robosuite's, judged by its _check_success)"""
+    tasks: tuple[str, ...] | None = None
+    """task names, or all; unset: the preset's tasks, else all"""
+    seeds: int = 3
+    """seed groups (the paper's '3 seeds')"""
+    episodes: int = 25
+    """episodes per task and seed group"""
+    seed_start: int = 0
+    """first seed group"""
+    preset: str | None = None
+    """a paper table: main, planner-ablation, hgm-ablation, pointer-ablation (hiwe presets lists them)"""
+    variants: tuple[str, ...] | None = None
+    """run only these variants of the preset"""
+    name: str | None = None
+    """row label of this configuration (no preset)"""
+    workers: int | None = None
+    """parallel workers; unset: the CPU cores here, or the Ray cluster's CPUs"""
+    backend: Literal["local", "ray", "inline"] = "local"
+    """local (worker processes), ray (a Ray cluster), inline (this process, for debugging)"""
+    address: str | None = None
+    """Ray address as ray.init takes it (auto, host:port, ray://...); unset: start a local Ray"""
+    output_dir: str = "outputs/eval"
+    """run directory (results.jsonl, artefacts, report)"""
+    timeout_s: float = 900.0
+    """an episode running longer is killed and recorded as a timeout (0 = never)"""
+    threads_per_worker: int = 0
+    """BLAS / llvmpipe threads per worker (0 = CPU cores // workers)"""
+    artefacts: Literal["none", "failures", "all"] = "failures"
+    """save the points picture (and video) of: none, failures, all"""
+    video: bool = False
+    """also save an mp4 of the front camera (slower)"""
+    retry_errors: bool = False
+    """rerun stored episodes whose outcome is an error (exception, crash, timeout)"""
+    grasp_mode: Literal["friction", "attach"] = "friction"
+    """friction (physical grasps) | attach (RLBench's weld-on-close)"""
+    imports: tuple[str, ...] = ()
+    """modules every worker imports first (they register third-party backends)"""
 
     def __post_init__(self) -> None:
         if self.seeds < 1 or self.episodes < 1:
-            raise ConfigError(f"need seeds >= 1 and episodes >= 1, got {self.seeds} and {self.episodes}")
+            raise ConfigError(f"--seeds and --episodes must be >= 1, got {self.seeds} and {self.episodes}")
         if self.episodes > SEED_STRIDE:
-            raise ConfigError(f"at most {SEED_STRIDE} episodes per seed group, got {self.episodes}")
+            raise ConfigError(f"--episodes: at most {SEED_STRIDE} episodes per seed group, got {self.episodes}")
         if self.seed_start < 0:
-            raise ConfigError(f"seed_start must be >= 0, got {self.seed_start}")
+            raise ConfigError(f"--seed_start must be >= 0, got {self.seed_start}")
         if self.backend not in BACKENDS:
             raise ConfigError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.workers is not None and self.workers < 1:
-            raise ConfigError(f"workers must be >= 1, got {self.workers}")
+            raise ConfigError(f"--workers must be >= 1, got {self.workers}")
         if self.artefacts not in ARTEFACT_POLICIES:
             raise ConfigError(f"artefacts must be one of {ARTEFACT_POLICIES}, got {self.artefacts!r}")
         from hiwe.sim.world import GRASP_MODES
@@ -117,12 +121,7 @@ class EvalConfig:
 
         SUITES.get(self.suite)  # UnknownNameError lists the suites
         if self.timeout_s < 0 or self.threads_per_worker < 0:
-            raise ConfigError("timeout_s and threads_per_worker must be >= 0")
-
-    def agent(self) -> AgentConfig:
-        """The base agent configuration (a preset's variants override parts of it)."""
-        return AgentConfig(pointer=self.pointer, planner=self.planner, hgm=self.hgm, motion=self.motion)
-
+            raise ConfigError("--timeout_s and --threads_per_worker must be >= 0")
     def seed_groups(self) -> list[int]:
         """The seed groups of the run."""
         return list(range(self.seed_start, self.seed_start + self.seeds))

@@ -23,12 +23,10 @@ Presets register in :data:`PRESETS` (the project's one registry mechanism); a th
 
 from __future__ import annotations
 
-import dataclasses
-import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hiwe.config import from_dict, to_dict
+from hiwe.config import set_path, to_dict
 from hiwe.errors import ConfigError
 from hiwe.eval.config import EvalConfig, config_hash
 from hiwe.pipeline import AgentConfig
@@ -80,9 +78,10 @@ class Preset:
         return tuple(self.variants() if callable(self.variants) else self.variants)
 
 
-# The planner options of the 3DLLM ablations: ``PlannerConfig.ablation`` (none | 2d | one_point | no_obstacles).
-# Until PlannerConfig has that field, these variants fail with a ConfigError naming it (rather than running the
-# full planner under an ablation's name); if the option is renamed, change it here only.
+# The planner options of the 3DLLM ablations: the ``ablation`` field of the selected LLM backend's section
+# (:class:`hiwe.planning.config.LLMPlannerConfig`: none | 2d | one_point | no_obstacles). The ``rules`` planner has
+# no such field, so these variants fail with a ConfigError naming it (rather than running the full planner under
+# an ablation's name); if the option is renamed, change it here only.
 PLANNER_2D = {"planner.ablation": "2d"}
 PLANNER_ONE_POINT = {"planner.ablation": "one_point"}
 PLANNER_NO_OBSTACLES = {"planner.ablation": "no_obstacles"}
@@ -116,30 +115,17 @@ PRESETS.add("pointer-ablation", Preset(
 
 
 def apply_overrides(base: AgentConfig, overrides: dict, *, what: str = "override") -> AgentConfig:
-    """``base`` with dotted ``overrides`` set; an option that does not exist is a ConfigError naming it."""
-    tree = to_dict(base)
-    for dotted, value in overrides.items():
-        keys = dotted.split(".")
-        cls: type = AgentConfig
-        node = tree
-        for i, k in enumerate(keys):
-            names = [f.name for f in dataclasses.fields(cls)]
-            if k not in names:
-                where = ".".join(keys[:i]) or "the agent"
-                raise ConfigError(f"{what} sets {dotted!r}, but {where} has no option {k!r} in this installation "
-                                  f"(its options: {', '.join(names)}); this variant needs a feature that is not "
-                                  "available yet")
-            if i == len(keys) - 1:
-                node[k] = list(value) if isinstance(value, tuple) else value
-            else:
-                cls = typing.get_type_hints(cls)[k]
-                if not dataclasses.is_dataclass(cls):
-                    raise ConfigError(f"{what} sets {dotted!r}, but {'.'.join(keys[:i + 1])} is not a section")
-                node = node[k]
+    """``base`` with dotted ``overrides`` set (:func:`hiwe.config.set_path`: a stage option may name a field of
+    the stage's selected backend, ``planner.ablation``); an option that does not exist is a ConfigError naming it.
+    """
+    agent = base
     try:
-        return from_dict(AgentConfig, tree)
+        for dotted, value in overrides.items():
+            agent = set_path(agent, dotted, value, what=what)
     except ConfigError as e:
-        raise ConfigError(f"{what}: {e}") from None
+        msg = str(e)
+        raise ConfigError(msg if msg.startswith(what) else f"{what}: {msg}") from None
+    return agent
 
 
 #: How result tables name the offline defaults, so that no table passes them off as perception or an LLM.

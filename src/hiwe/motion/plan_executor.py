@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,8 +29,10 @@ from hiwe.types import GripperCommand, Plan
 class MotionConfig:
     """Motion generation and execution."""
 
-    max_joint_speed: float = field(default=1.0, metadata={"help": "rad/s"})
-    rrt_timeout_s: float = field(default=2.0, metadata={"help": "RRTConnect time limit per segment, s"})
+    max_joint_speed: float = 1.0
+    """rad/s"""
+    rrt_timeout_s: float = 2.0
+    """RRTConnect time limit per segment, s"""
 
 
 def execute_plan(

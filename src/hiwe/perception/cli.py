@@ -2,11 +2,14 @@
 
 Examples::
 
-    hiwe point-eval --pointer oracle                                  # the generated referring set, 3 runs
-    hiwe point-eval --pointer qwen --model ~/ckpt/Qwen2.5-VL-7B-Instruct --scenes 50
-    hiwe point-eval --pointer openai --model Qwen/Qwen2-VL-7B-Instruct --base_url http://localhost:8000/v1
-    hiwe point-eval --pointer qwen --model ~/ckpt/pointvlm --dataset roborefit --path ~/data/RoboRefIt
-    hiwe point-eval --pointer openai --model gpt-4o --dataset where2place --path ~/data/where2place
+    hiwe point-eval                                                   # the oracle on the generated set, 3 runs
+    hiwe point-eval --pointer.backend qwen --pointer.qwen.model ~/ckpt/Qwen2.5-VL-7B-Instruct --scenes 50
+    hiwe point-eval --pointer.backend openai --pointer.openai.model Qwen/Qwen2-VL-7B-Instruct \\
+        --pointer.openai.base_url http://localhost:8000/v1
+    hiwe point-eval --pointer.backend qwen --pointer.qwen.model ~/ckpt/pointvlm --dataset roborefit \\
+        --path ~/data/RoboRefIt
+
+The pointer options are those of ``hiwe run`` (:class:`hiwe.perception.config.PointerConfig`).
 
 Prints a table (percent of predicted points inside the target mask, mean ± std over runs, per category) and
 saves every sample's answer and score as JSON under ``--output_dir``.
@@ -14,44 +17,51 @@ saves every sample's answer and score as JSON under ``--output_dir``.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Literal
 
-from hiwe.config import add_arguments, from_args, to_dict
+from hiwe.config import to_dict
 from hiwe.errors import ConfigError
+from hiwe.perception.config import PointerConfig
 
 DATASETS = ("generated", "roborefit", "where2place")
 ORACLE_COLUMN = "oracle (PRIVILEGED ceiling)"
 
 
-@dataclass
+@dataclass(frozen=True)
 class PointEvalConfig:
     """The point-accuracy benchmark: which pointer, on which data, how many runs."""
 
-    pointer: str = field(default="oracle", metadata={"help": "pointer backend: oracle (PRIVILEGED), qwen, openai"})
-    model: str | None = field(default=None, metadata={
-        "help": "qwen: local checkpoint directory; openai: the served model's name"})
-    base_url: str | None = field(default=None, metadata={"help": "openai: endpoint (key from OPENAI_API_KEY)"})
-    coords: str | None = field(default=None, metadata={
-        "help": "openai: coordinates asked for (norm1000, qwen2.5, pixel, norm1, percent)"})
-    device: str | None = field(default=None, metadata={"help": "qwen: auto, cpu, cuda"})
-    n_points: int = field(default=5, metadata={"help": "points asked for per object"})
-    dataset: str = field(default="generated", metadata={"help": "generated, roborefit or where2place"})
-    path: str | None = field(default=None, metadata={"help": "roborefit/where2place: the dataset directory"})
-    split: str = field(default="test", metadata={
-        "help": "generated: train or test (held-out seeds and phrasings); roborefit: test (= testA,testB), "
-                "testA, testB or train"})
-    tasks: tuple[str, ...] = field(default=(), metadata={"help": "generated: tasks (comma list; empty = all)"})
-    scenes: int = field(default=10, metadata={"help": "generated: scenes per task per run"})
-    camera: str = field(default="front", metadata={"help": "generated: the camera rendering the views"})
-    runs: int = field(default=3, metadata={"help": "runs (mean ± std over them)"})
-    limit: int | None = field(default=None, metadata={"help": "at most this many samples per run"})
-    ceiling: bool = field(default=True, metadata={"help": "also score the PRIVILEGED oracle (ceiling column)"})
-    output_dir: str = field(default="outputs", metadata={"help": "where the JSON results go"})
+    pointer: PointerConfig = field(default_factory=PointerConfig)
+    dataset: Literal["generated", "roborefit", "where2place"] = "generated"
+    """generated (this project's referring set), roborefit or where2place"""
+    path: str | None = None
+    """roborefit/where2place: the dataset directory"""
+    split: str = "test"
+    """generated: train or test (held-out seeds and phrasings); roborefit: test (= testA,testB), testA, testB or
+    train"""
+    tasks: tuple[str, ...] = ()
+    """generated: tasks (empty = all)"""
+    scenes: int = 10
+    """generated: scenes per task per run"""
+    runs: int = 3
+    """runs (mean ± std over them)"""
+    limit: int | None = None
+    """at most this many samples per run"""
+    ceiling: bool = True
+    """also score the PRIVILEGED oracle (ceiling column)"""
+    output_dir: str = "outputs"
+    """where the JSON results go (OUTPUT_DIR/point_eval/)"""
+
+    def __post_init__(self) -> None:
+        if self.runs < 1 or self.scenes < 1:
+            raise ConfigError(f"--runs and --scenes must be >= 1, got {self.runs} and {self.scenes}")
+        if self.limit is not None and self.limit < 0:
+            raise ConfigError(f"--limit must be >= 0, got {self.limit}")
 
 
 def _samples_fn(cfg: PointEvalConfig):
@@ -65,7 +75,7 @@ def _samples_fn(cfg: PointEvalConfig):
 
         if cfg.split not in SPLIT_SEEDS:
             raise ConfigError(f"generated set: split must be train or test, got {cfg.split!r}")
-        return lambda r: capped(generate(cfg.tasks or None, cfg.split, r, cfg.scenes, cfg.camera))
+        return lambda r: capped(generate(cfg.tasks or None, cfg.split, r, cfg.scenes, cfg.pointer.camera))
     if cfg.path is None:
         raise ConfigError(f"--dataset {cfg.dataset} needs --path (the dataset directory)")
     if not Path(cfg.path).expanduser().is_dir():
@@ -87,7 +97,8 @@ def _describe(cfg: PointEvalConfig) -> str:
         from hiwe.tasks import TASKS
 
         tasks = ", ".join(cfg.tasks or TASKS.names())
-        return (f"generated referring set (split {cfg.split}: held-out seeds and phrasings), {cfg.camera} camera, "
+        return (f"generated referring set (split {cfg.split}: held-out seeds and phrasings), {cfg.pointer.camera} "
+                f"camera, "
                 f"tasks {tasks}, {cfg.scenes} scenes per task per run")
     return f"{cfg.dataset} at {cfg.path}" + (f", split {cfg.split}" if cfg.dataset == "roborefit" else "")
 
@@ -97,31 +108,23 @@ def point_eval(cfg: PointEvalConfig, *, progress: bool = False) -> dict:
     from hiwe.perception import POINTERS
     from hiwe.perception.benchmark import run_benchmark, summarize
 
-    if cfg.dataset not in DATASETS:
-        raise ConfigError(f"unknown dataset {cfg.dataset!r}; valid: {', '.join(DATASETS)}")
-    if cfg.runs < 1:
-        raise ConfigError("runs must be >= 1")
-    given = [k for k in ("model", "base_url", "coords", "device") if getattr(cfg, k) is not None]
-    if cfg.pointer == "oracle" and given:
-        raise ConfigError(f"the oracle pointer takes no model options (got {', '.join(given)})")
     samples = _samples_fn(cfg)
     oracles: dict[str, object] = {}
 
     def oracle_for(s):  # PRIVILEGED: told the sample's target entity, points from its ground-truth mask
         if s.target not in oracles:
-            oracles[s.target] = POINTERS.make("oracle", (s.target,), n_points=cfg.n_points)
+            oracles[s.target] = POINTERS.make("oracle", (s.target,), n_points=cfg.pointer.n_points)
         return oracles[s.target]
 
     columns: dict = {}
-    if cfg.pointer != "oracle":
-        from hiwe.pipeline import PointerConfig
+    if cfg.pointer.backend != "oracle":
+        from hiwe.perception.config import make_pointer
 
-        opts = PointerConfig(backend=cfg.pointer, n_points=cfg.n_points, model=cfg.model, base_url=cfg.base_url,
-                             coords=cfg.coords, device=cfg.device).backend_options()
-        pointer = POINTERS.make(cfg.pointer, **opts)
-        label = cfg.pointer + (f" ({Path(cfg.model).name or cfg.model})" if cfg.model else "")
+        pointer = make_pointer(cfg.pointer)
+        model = getattr(cfg.pointer.backend_config(), "model", None)
+        label = cfg.pointer.backend + (f" ({Path(model).name or model})" if model else "")
         columns[label] = lambda s: pointer
-    if cfg.pointer == "oracle" or cfg.ceiling:
+    if cfg.pointer.backend == "oracle" or cfg.ceiling:
         columns[ORACLE_COLUMN] = oracle_for
     scores = run_benchmark(columns, samples, runs=cfg.runs, progress=progress)
     return {
@@ -152,22 +155,13 @@ def report_text(result: dict) -> str:
     return "\n".join(lines)
 
 
-def cmd_point_eval(ns: argparse.Namespace) -> int:
-    cfg: PointEvalConfig = from_args(PointEvalConfig, ns, ns.config)
+def cmd_point_eval(cfg: PointEvalConfig) -> int:
+    """``hiwe point-eval``: run the benchmark, print the table, save the JSON."""
     result = point_eval(cfg, progress=sys.stderr.isatty())
     print(report_text(result))
     out = Path(cfg.output_dir) / "point_eval"
     out.mkdir(parents=True, exist_ok=True)
-    path = out / f"{cfg.dataset}_{cfg.pointer}.json"
+    path = out / f"{cfg.dataset}_{cfg.pointer.backend}.json"
     path.write_text(json.dumps(result, indent=1, default=float))
     print(f"saved: {path}")
     return 0
-
-
-def add_point_eval_command(subparsers) -> None:
-    """Register ``hiwe point-eval`` on the main parser's subparsers."""
-    p = subparsers.add_parser("point-eval", help="point-accuracy benchmark of a pointer (oracle = ceiling)",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", help="YAML file with the same options (flags override it)")
-    add_arguments(p, PointEvalConfig)
-    p.set_defaults(func=cmd_point_eval)

@@ -7,6 +7,8 @@ relevant (``Task.relevant_objects``), with points spread over each object's mask
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy import ndimage
 
@@ -56,6 +58,12 @@ class OraclePointer:
     """
 
     name = "oracle"
+
+    @classmethod
+    def from_config(cls, config: Any, relevant_objects: tuple[str, ...] = ()) -> OraclePointer:
+        """Build from the stage's :class:`~hiwe.perception.config.PointerConfig` (``n_points``, ``oracle.erode``);
+        PRIVILEGED: ``relevant_objects`` are the task's relevant entities."""
+        return cls(relevant_objects, n_points=config.n_points, erode=config.oracle.erode)
 
     def __init__(self, objects: tuple[str, ...] | list[str], n_points: int = 5, erode: int = 2) -> None:
         if n_points < 3:

@@ -14,6 +14,7 @@ returns named pixels of the input image:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from typing import Any
@@ -92,6 +93,20 @@ class VLMPointer:
     """
 
     name = "vlm"
+
+    @classmethod
+    def from_config(cls, config: Any, relevant_objects: tuple[str, ...] = ()) -> VLMPointer:
+        """Build from the stage's :class:`~hiwe.perception.config.PointerConfig`: ``n_points`` and the backend's
+        own section (``relevant_objects`` is the oracle's alone and is not used).
+
+        Raises:
+            ConfigError: the section names no model, or an option is out of range.
+        """
+        section = config.backend_config()
+        if not getattr(section, "model", None):
+            raise ConfigError(f"pointer {config.backend!r} needs a model: --pointer.{config.backend}.model")
+        options = {f.name: getattr(section, f.name) for f in dataclasses.fields(section)}
+        return cls(n_points=config.n_points, **options)
 
     def __init__(self, n_points: int = 5, answer_format: str = "auto", prompt: str | None = None,
                  points_per_box: int = 5, min_points: int = 1) -> None:

@@ -15,7 +15,6 @@ their module is imported.
 from __future__ import annotations
 
 import dataclasses
-import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import TypeVar
@@ -23,6 +22,7 @@ from typing import TypeVar
 import numpy as np
 
 from hiwe.errors import ConfigError
+from hiwe.planning.config import PlannerConfig
 from hiwe.registry import Registry
 from hiwe.types import Plan, SceneDescription
 
@@ -41,14 +41,12 @@ class Planner(ABC):
     reads_image: bool = False
 
     @classmethod
-    def from_config(cls, config: object) -> Planner:
-        """Construct from a planner config dataclass (e.g. :class:`hiwe.pipeline.PlannerConfig`).
-
-        Each config field named like a keyword of ``__init__`` is passed; fields whose metadata has ``"agent":
-        True`` (``backend``, ``obstacles``) belong to the agent and are skipped. A field this planner does not take
-        but that is set away from its default is a :class:`~hiwe.errors.ConfigError` (never silently ignored).
-        """
-        return cls(**config_options(cls, config))
+    def from_config(cls, config: object | None) -> Planner:
+        """Construct from the backend's own config section (:mod:`hiwe.planning.config`): its fields are the
+        keyword arguments of ``__init__``; None (a backend without a section) constructs with the defaults."""
+        if config is None:
+            return cls()
+        return cls(**{f.name: getattr(config, f.name) for f in dataclasses.fields(config)})  # type: ignore[arg-type]
 
     @abstractmethod
     def plan(self, scene: SceneDescription, *, rng: np.random.Generator | None = None) -> Plan:
@@ -113,40 +111,15 @@ def planner_class(name: str) -> type[Planner]:
     return cls
 
 
-def config_options(cls: type[Planner], config: object) -> dict[str, object]:
-    """The options of ``config`` (a dataclass) that ``cls.__init__`` takes, as keyword arguments.
-
-    Raises:
-        ConfigError: a field ``cls`` does not take is set away from its default (the message lists what it takes).
-    """
-    params = inspect.signature(cls).parameters
-    taken = [n for n, p in params.items() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
-    options, refused = {}, []
-    for f in dataclasses.fields(config):  # type: ignore[arg-type]
-        if (f.metadata or {}).get("agent"):
-            continue
-        value = getattr(config, f.name)
-        if f.name in taken:
-            options[f.name] = value
-            continue
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
-        if value != default:
-            refused.append(f"{f.name}={value!r}")
-    if refused:
-        raise ConfigError(f"planner {cls.name or cls.__name__!r} does not take {', '.join(refused)}; its options are: "
-                          f"{', '.join(taken) or 'none'}")
-    return options
-
-
-def make_planner_from_config(config: object) -> Planner:
-    """The planner ``config.backend`` names, built by its :meth:`Planner.from_config` (only the options it takes).
+def make_planner_from_config(config: PlannerConfig) -> Planner:
+    """The planner ``config.backend`` names, built from its own section of ``config`` by
+    :meth:`Planner.from_config`.
 
     Raises:
         UnknownNameError: unknown backend (the message lists the valid ones).
-        ConfigError: a bad option, or an option set that this backend does not take.
+        ConfigError: a bad option of that backend.
     """
-    return planner_class(config.backend).from_config(config)  # type: ignore[attr-defined]
+    return planner_class(config.backend).from_config(config.backend_config())
 
 
 def make_planner(name: str, **options: object) -> Planner:

@@ -21,9 +21,11 @@ import os
 from pathlib import Path
 from typing import Any
 
+from hiwe.config import with_options
 from hiwe.deps import require
 from hiwe.errors import ConfigError, LLMError
 from hiwe.planning.base import register_planner
+from hiwe.planning.config import HFPlannerConfig
 from hiwe.planning.llm import Completion, LLMPlanner
 
 
@@ -45,29 +47,19 @@ def model_fingerprint(directory: Path) -> str:
 class HFPlanner(LLMPlanner):
     """The 3DLLM planner on a local transformers causal LM.
 
-    Args (keyword only; the rest as :class:`~hiwe.planning.llm.LLMPlanner`):
-        model: the model directory (``config.json``, weights, tokenizer with a chat template); default
-            ``$HIWE_LLM_MODEL``.
-        device: a torch device (``cpu``, ``cuda``, ``cuda:1``, ``mps``).
+    Args:
+        config: the backend's options (:class:`hiwe.planning.config.HFPlannerConfig`: the model directory with
+            ``config.json``, weights and a tokenizer with a chat template, default ``$HIWE_LLM_MODEL``; the torch
+            device; and the options of every LLM planner).
+        **options: fields of the config to change (``HFPlanner(model=DIR)``).
     """
 
-    def __init__(
-        self,
-        *,
-        model: str | None = None,
-        device: str = "cpu",
-        response_format: str = "text",
-        ablation: str = "none",
-        plan_retries: int = 2,
-        max_tokens: int = 8192,
-        temperature: float | None = None,
-        cache: bool = True,
-        cache_dir: str | None = None,
-        send_seed: bool = True,
-    ) -> None:
+    def __init__(self, config: HFPlannerConfig | None = None, **options: Any) -> None:
+        config = with_options(config or HFPlannerConfig(), options, what="planner 'hf'")
+        model, device, response_format = config.model, config.device, config.response_format
         path = model or os.environ.get("HIWE_LLM_MODEL", "")
         if not path:
-            raise ConfigError("planner 'hf' needs a model directory: --planner.model DIR (or $HIWE_LLM_MODEL)")
+            raise ConfigError("planner 'hf' needs a model directory: --planner.hf.model DIR (or $HIWE_LLM_MODEL)")
         self.path = Path(path).expanduser().resolve()
         if not (self.path / "config.json").is_file():
             raise ConfigError(f"planner 'hf': {self.path} is not a model directory (no config.json); give the "
@@ -79,9 +71,7 @@ class HFPlanner(LLMPlanner):
         self.device = device
         self._tok = None
         self._lm = None
-        super().__init__(response_format=response_format, ablation=ablation, plan_retries=plan_retries,
-                         max_tokens=max_tokens, temperature=temperature, cache=cache, cache_dir=cache_dir,
-                         send_seed=send_seed)
+        super().__init__(config)
 
     @property
     def model_name(self) -> str:

@@ -31,10 +31,10 @@ chat messages and returns a :class:`Completion` (:mod:`hiwe.planning.openai_chat
 
 from __future__ import annotations
 
-import re
+import typing
 from abc import abstractmethod
 from collections import Counter
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -48,115 +48,24 @@ from hiwe.errors import (
 )
 from hiwe.planning.base import Planner
 from hiwe.planning.cache import ResponseCache, canonical_json
+from hiwe.planning.config import Ablation, LLMPlannerConfig, ResponseFormat
+from hiwe.planning.exchange import Attempt, Completion, PlanTrace, strip_reasoning_text
 from hiwe.types import Plan, SceneDescription
 
 #: The planner ablations of the paper (Table "Ablation Study on 3DLLM"): ``none`` = the full scene; ``2d`` = plan in
 #: the pointed (front) image's pixel coordinates, then lift (:mod:`hiwe.planning.image2d`); ``one_point`` = one
 #: point per object, no extent; ``no_obstacles`` = no obstacle points (the same prompt as the agent's
 #: ``obstacles=False``).
-ABLATIONS = ("none", "2d", "one_point", "no_obstacles")
+ABLATIONS: tuple[str, ...] = typing.get_args(Ablation)
 
 #: How the plan is asked for: ``text`` = the line protocol after ``PLAN:``; ``json`` = the JSON form, asked in the
 #: prompt only; ``json_object`` = the JSON form with the endpoint's JSON mode (DeepSeek:
 #: ``response_format={"type": "json_object"}``); ``json_schema`` = the JSON form with structured output from
 #: :data:`hiwe.planning.protocol.PLAN_JSON_SCHEMA` (vLLM >= 0.12, OpenAI, Ollama).
-RESPONSE_FORMATS = ("text", "json", "json_object", "json_schema")
+RESPONSE_FORMATS: tuple[str, ...] = typing.get_args(ResponseFormat)
 
 #: A truncated answer is retried with twice the token limit, up to this multiple of ``max_tokens``.
 MAX_TOKENS_GROWTH = 4
-
-_THINK_RE = re.compile(r"<think>(.*?)</think>", re.IGNORECASE | re.DOTALL)
-_THINK_CLOSE_RE = re.compile(r"</think>", re.IGNORECASE)
-
-
-@dataclass(frozen=True)
-class Completion:
-    """One answer of a language model.
-
-    Attributes:
-        content: the answer text (``""`` when blank).
-        reasoning: the chain of thought the endpoint returned beside the content (``reasoning_content`` of
-            DeepSeek, ``reasoning`` of vLLM), or ``""``; a ``<think>`` block inside ``content`` stays there.
-        finish_reason: ``"stop"``, ``"length"`` (cut at the token limit), or what the backend said.
-        model: the model that answered, as the backend names it.
-        usage: token counts, as the backend reports them (may be empty).
-        cached: True when it came from the response cache.
-    """
-
-    content: str
-    reasoning: str = ""
-    finish_reason: str = "stop"
-    model: str = ""
-    usage: dict[str, int] = field(default_factory=dict)
-    cached: bool = False
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain data for the cache (``cached`` left out)."""
-        return {"content": self.content, "reasoning": self.reasoning, "finish_reason": self.finish_reason,
-                "model": self.model, "usage": dict(self.usage)}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any], *, cached: bool = False) -> Completion:
-        return cls(content=str(d.get("content") or ""), reasoning=str(d.get("reasoning") or ""),
-                   finish_reason=str(d.get("finish_reason") or "stop"), model=str(d.get("model") or ""),
-                   usage=dict(d.get("usage") or {}), cached=cached)
-
-    @property
-    def all_reasoning(self) -> str:
-        """The reasoning field, else the text of the answer's ``<think>`` blocks (or before a lone ``</think>``)."""
-        if self.reasoning.strip():
-            return self.reasoning.strip()
-        blocks = [b.strip() for b in _THINK_RE.findall(self.content)]
-        if not blocks and _THINK_CLOSE_RE.search(self.content):
-            blocks = [_THINK_CLOSE_RE.split(self.content)[0].strip()]
-        return "\n\n".join(b for b in blocks if b)
-
-
-@dataclass(frozen=True)
-class Attempt:
-    """One request and its answer.
-
-    Attributes:
-        messages: the chat messages sent (roles ``system`` / ``user`` / ``assistant``, content only).
-        params: the generation parameters sent (``max_tokens``, ``temperature``, ``seed``, ``response_format``).
-        completion: the answer.
-        error: why the answer was not accepted (``"TypeName: message"``), or ``""`` for the accepted one.
-    """
-
-    messages: tuple[dict[str, str], ...]
-    params: dict[str, Any]
-    completion: Completion
-    error: str = ""
-
-
-@dataclass(frozen=True)
-class PlanTrace:
-    """The whole exchange of one :meth:`LLMPlanner.plan_with_trace` call.
-
-    Attributes:
-        planner: the backend's registry name.
-        model: the model (name at the endpoint, or model directory).
-        ablation: one of :data:`ABLATIONS`.
-        messages: the first prompt (system + user).
-        attempts: every request, in order.
-        plan: the accepted plan (world frame; for ``2d``, already lifted), or None.
-        error: the error :meth:`LLMPlanner.plan` raises, or None.
-    """
-
-    planner: str
-    model: str
-    ablation: str
-    messages: tuple[dict[str, str], ...]
-    attempts: tuple[Attempt, ...]
-    plan: Plan | None
-    error: PlanningError | None
-
-
-def strip_reasoning_text(content: str) -> str:
-    """``content`` without its ``<think>`` reasoning (everything up to the last ``</think>``), stripped."""
-    closes = list(_THINK_CLOSE_RE.finditer(content))
-    return (content[closes[-1].end():] if closes else content).strip()
-
 
 def ablate_scene(scene: SceneDescription, ablation: str) -> SceneDescription:
     """The scene a planner reads under ``ablation`` (see :data:`ABLATIONS`).
@@ -192,61 +101,51 @@ def feedback_message(err: PlanningError, output_format: str) -> str:
 class LLMPlanner(Planner):
     """The 3DLLM planner, independent of where the model runs (a backend implements :meth:`_generate`).
 
-    Args (keyword only):
-        response_format: one of :data:`RESPONSE_FORMATS`.
-        ablation: one of :data:`ABLATIONS`.
-        plan_retries: attempts after the first (>= 0) for a rejected, blank or truncated answer.
-        max_tokens: the answer's token limit (reasoning included, for reasoning models); grows for a retry of a
-            truncated answer.
-        temperature: sampling temperature, or None for the backend's default (greedy for ``hf``).
-        cache: use the response cache.
-        cache_dir: the cache's directory (default :func:`hiwe.planning.cache.default_cache_dir`).
-        send_seed: send a seed drawn from the episode's generator with each request (reproducible sampling where
-            the server honours it).
-        max_points_per_object, max_obstacle_points: passed to :func:`hiwe.planning.prompt.describe_scene`.
+    Args:
+        config: the options every language-model planner takes (:class:`hiwe.planning.config.LLMPlannerConfig`;
+            a backend passes its own config, which extends it). ``send_seed`` sends a seed drawn from the
+            episode's generator with each request (reproducible sampling where the server honours it);
+            ``max_points_per_object`` and ``max_obstacle_points`` go to :func:`hiwe.planning.prompt.describe_scene`.
+
+    Raises:
+        ConfigError: an option out of its range (a negative retry count, a 2d ablation with a JSON format...).
     """
 
     #: the ``output_format`` the response formats ask for.
     _FORMAT_OF = {"text": "text", "json": "json", "json_object": "json", "json_schema": "json"}
 
-    def __init__(
-        self,
-        *,
-        response_format: str = "text",
-        ablation: str = "none",
-        plan_retries: int = 2,
-        max_tokens: int = 8192,
-        temperature: float | None = None,
-        cache: bool = True,
-        cache_dir: str | None = None,
-        send_seed: bool = True,
-        max_points_per_object: int = 8,
-        max_obstacle_points: int = 30,
-    ) -> None:
-        if response_format not in RESPONSE_FORMATS:
-            raise ConfigError(f"unknown response_format {response_format!r}; valid: {', '.join(RESPONSE_FORMATS)}")
-        if ablation not in ABLATIONS:
-            raise ConfigError(f"unknown planner ablation {ablation!r}; valid: {', '.join(ABLATIONS)}")
-        if ablation == "2d" and response_format != "text":
+    @classmethod
+    def from_config(cls, config: object) -> Planner:
+        """Construct from the backend's own config dataclass."""
+        return cls(config)  # type: ignore[call-arg]
+
+    def __init__(self, config: LLMPlannerConfig) -> None:
+        c = config
+        if c.response_format not in RESPONSE_FORMATS:
+            raise ConfigError(f"unknown response_format {c.response_format!r}; valid: {', '.join(RESPONSE_FORMATS)}")
+        if c.ablation not in ABLATIONS:
+            raise ConfigError(f"unknown planner ablation {c.ablation!r}; valid: {', '.join(ABLATIONS)}")
+        if c.ablation == "2d" and c.response_format != "text":
             raise ConfigError("the 2d ablation asks for the text protocol only; use response_format=text")
-        if int(plan_retries) < 0:
-            raise ConfigError(f"plan_retries must be >= 0, got {plan_retries}")
-        if int(max_tokens) < 1:
-            raise ConfigError(f"max_tokens must be >= 1, got {max_tokens}")
-        if temperature is not None and not (np.isfinite(temperature) and temperature >= 0):
-            raise ConfigError(f"temperature must be >= 0 or None, got {temperature}")
-        if max_points_per_object < 1 or max_obstacle_points < 0:
+        if int(c.plan_retries) < 0:
+            raise ConfigError(f"plan_retries must be >= 0, got {c.plan_retries}")
+        if int(c.max_tokens) < 1:
+            raise ConfigError(f"max_tokens must be >= 1, got {c.max_tokens}")
+        if c.temperature is not None and not (np.isfinite(c.temperature) and c.temperature >= 0):
+            raise ConfigError(f"temperature must be >= 0 or None, got {c.temperature}")
+        if c.max_points_per_object < 1 or c.max_obstacle_points < 0:
             raise ConfigError("max_points_per_object must be >= 1 and max_obstacle_points >= 0")
-        self.response_format = response_format
-        self.output_format = self._FORMAT_OF[response_format]
-        self.ablation = ablation
-        self.plan_retries = int(plan_retries)
-        self.max_tokens = int(max_tokens)
-        self.temperature = None if temperature is None else float(temperature)
-        self.send_seed = bool(send_seed)
-        self.max_points_per_object = int(max_points_per_object)
-        self.max_obstacle_points = int(max_obstacle_points)
-        self.cache = ResponseCache(cache_dir, secrets=self._secrets()) if cache else None
+        self.config = c
+        self.response_format = c.response_format
+        self.output_format = self._FORMAT_OF[c.response_format]
+        self.ablation = c.ablation
+        self.plan_retries = int(c.plan_retries)
+        self.max_tokens = int(c.max_tokens)
+        self.temperature = None if c.temperature is None else float(c.temperature)
+        self.send_seed = bool(c.send_seed)
+        self.max_points_per_object = int(c.max_points_per_object)
+        self.max_obstacle_points = int(c.max_obstacle_points)
+        self.cache = ResponseCache(c.cache_dir, secrets=self._secrets()) if c.cache else None
 
     @property
     def reads_image(self) -> bool:  # type: ignore[override]

@@ -35,9 +35,11 @@ import time
 from typing import Any
 from urllib.parse import urlsplit
 
+from hiwe.config import with_options
 from hiwe.deps import require
 from hiwe.errors import ConfigError, LLMEndpointError, LLMTimeoutError
 from hiwe.planning.base import register_planner
+from hiwe.planning.config import OpenAIPlannerConfig
 from hiwe.planning.llm import Completion, LLMPlanner
 
 #: HTTP statuses that are tried again (as the openai client itself does).
@@ -62,7 +64,7 @@ def resolve_api_key(base_url: str, api_key_env: str | None) -> tuple[str, str]:
     if api_key_env:
         key = os.environ.get(api_key_env, "")
         if not key:
-            raise ConfigError(f"planner 'openai': --planner.api_key_env names ${api_key_env}, which is not set")
+            raise ConfigError(f"planner 'openai': --planner.openai.api_key_env names ${api_key_env}, which is not set")
         return key, f"${api_key_env}"
     host = (urlsplit(base_url).hostname or "").lower()
     provider = "DEEPSEEK_API_KEY" if host == "deepseek.com" or host.endswith(".deepseek.com") else "OPENAI_API_KEY"
@@ -76,43 +78,26 @@ def resolve_api_key(base_url: str, api_key_env: str | None) -> tuple[str, str]:
 class OpenAIPlanner(LLMPlanner):
     """The 3DLLM planner on an OpenAI-compatible chat endpoint (DeepSeek, vLLM, Ollama, OpenAI, ...).
 
-    Args (keyword only; the rest as :class:`~hiwe.planning.llm.LLMPlanner`):
-        model: the model's name at the endpoint (default ``$HIWE_LLM_MODEL``).
-        base_url: the endpoint, up to ``/v1`` where the server has it (default ``$HIWE_LLM_BASE_URL``).
-        api_key_env: the environment variable holding the API key (default: see the module docstring).
-        timeout_s: the limit of one request, seconds.
-        max_retries: tries after the first on 408/409/429/5xx, connection errors and timeouts.
-        retry_backoff_s: the first wait between tries, seconds (doubled each time, at most 30 s).
+    Args:
+        config: the backend's options (:class:`hiwe.planning.config.OpenAIPlannerConfig`: model, endpoint, key
+            variable, request timeout and retries, and the options of every LLM planner).
+        **options: fields of the config to change (``OpenAIPlanner(model="m", base_url=URL)``).
     """
 
-    def __init__(
-        self,
-        *,
-        model: str | None = None,
-        base_url: str | None = None,
-        api_key_env: str | None = None,
-        timeout_s: float = 120.0,
-        max_retries: int = 2,
-        retry_backoff_s: float = 1.0,
-        response_format: str = "text",
-        ablation: str = "none",
-        plan_retries: int = 2,
-        max_tokens: int = 8192,
-        temperature: float | None = None,
-        cache: bool = True,
-        cache_dir: str | None = None,
-        send_seed: bool = True,
-    ) -> None:
+    def __init__(self, config: OpenAIPlannerConfig | None = None, **options: Any) -> None:
+        config = with_options(config or OpenAIPlannerConfig(), options, what="planner 'openai'")
+        model, base_url, api_key_env = config.model, config.base_url, config.api_key_env
+        timeout_s, max_retries, retry_backoff_s = config.timeout_s, config.max_retries, config.retry_backoff_s
         openai = _import_openai()
         self._model = model or os.environ.get("HIWE_LLM_MODEL", "")
         if not self._model:
-            raise ConfigError("planner 'openai' needs a model: --planner.model NAME (or $HIWE_LLM_MODEL), e.g. "
+            raise ConfigError("planner 'openai' needs a model: --planner.openai.model NAME (or $HIWE_LLM_MODEL), e.g. "
                               "deepseek-reasoner")
         url = base_url or os.environ.get("HIWE_LLM_BASE_URL") or os.environ.get("OPENAI_BASE_URL") or ""
         if not url:
-            raise ConfigError("planner 'openai' needs an endpoint: --planner.base_url URL (or $HIWE_LLM_BASE_URL), "
-                              "e.g. https://api.deepseek.com, http://localhost:8000/v1 (vLLM), "
-                              "http://localhost:11434/v1 (Ollama)")
+            raise ConfigError("planner 'openai' needs an endpoint: --planner.openai.base_url URL "
+                              "(or $HIWE_LLM_BASE_URL), e.g. https://api.deepseek.com, "
+                              "http://localhost:8000/v1 (vLLM), http://localhost:11434/v1 (Ollama)")
         parts = urlsplit(url)
         if parts.scheme not in ("http", "https") or not parts.hostname:
             raise ConfigError(f"planner 'openai': base_url must be an http(s) URL, got {url!r}")
@@ -130,9 +115,7 @@ class OpenAIPlanner(LLMPlanner):
         self._openai = openai
         # The client's own retries are off: _generate retries, so that the policy is this module's and tested.
         self._client = openai.OpenAI(base_url=self.base_url, api_key=key, timeout=self.timeout_s, max_retries=0)
-        super().__init__(response_format=response_format, ablation=ablation, plan_retries=plan_retries,
-                         max_tokens=max_tokens, temperature=temperature, cache=cache, cache_dir=cache_dir,
-                         send_seed=send_seed)
+        super().__init__(config)
 
     def __repr__(self) -> str:  # never the key
         return f"OpenAIPlanner(model={self._model!r}, base_url={self.base_url!r}, key from {self.api_key_source})"

@@ -4,44 +4,51 @@
 
     hiwe plan --task pick_and_lift --seed 0                            # the rules planner (offline)
     hiwe plan --task put_block --seed 3 --planner.backend openai \\
-        --planner.base_url https://api.deepseek.com --planner.model deepseek-reasoner
-    hiwe plan --task push_block --planner.backend hf --planner.model /models/Qwen3-8B --planner.ablation 2d
+        --planner.openai.base_url https://api.deepseek.com --planner.openai.model deepseek-reasoner
+    hiwe plan --task push_block --planner.backend hf --planner.hf.model /models/Qwen3-8B --planner.hf.ablation 2d
 
 The episode runs through :meth:`hiwe.pipeline.HiWEAgent.run_episode` exactly as ``hiwe run`` does (observe, point,
 lift) and stops at the plan stage, so the planner sees the same scene and the same generator state as in a real
 episode (its answers are then the cached ones of ``hiwe run`` with the same options). Printed: the prompt (system and
 user messages), each attempt's raw answer, its reasoning if any, why it was rejected (the error fed back), and the
-parsed plan; ``--output FILE`` also writes all of it as JSON. Exit status 0 with a plan, 1 without, 2 on a bad option.
+parsed plan; ``--output_dir DIR`` also writes all of it to ``DIR/<task>_seed<seed>/plan.json``. Exit status 0
+with a plan, 1 without, 2 on a bad option.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hiwe.config import add_arguments, from_args, to_dict
-from hiwe.errors import PlanningError
-from hiwe.pipeline import AgentConfig, PlannerConfig, PointerConfig
+from hiwe.config import to_dict
+from hiwe.errors import ConfigError, PlanningError
+from hiwe.pipeline import AgentConfig
 from hiwe.planning.base import Planner
 from hiwe.types import Plan, SceneDescription
 
 
-@dataclass
-class PlanCommandConfig:
-    """``hiwe plan``: a task, a seed, the pointer and the planner; what to print."""
+@dataclass(frozen=True)
+class PlanCommandConfig(AgentConfig):
+    """``hiwe plan``: the agent's options, a task and a seed; what to print and save."""
 
-    task: str = field(default="pick_and_lift", metadata={"help": "task name (hiwe tasks lists them)"})
-    seed: int = field(default=0, metadata={"help": "episode seed"})
-    instruction: str | None = field(default=None, metadata={"help": "your own instruction (overrides the task's)"})
-    system_prompt: bool = field(default=True, metadata={"help": "print the system prompt too"})
-    output: str | None = field(default=None, metadata={"help": "also write the exchange to this JSON file"})
-    pointer: PointerConfig = field(default_factory=PointerConfig)
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    task: str = "pick_and_lift"
+    """task name (hiwe tasks lists them)"""
+    seed: int = 0
+    """episode seed (>= 0)"""
+    instruction: str | None = None
+    """your own instruction (overrides the task's)"""
+    system_prompt: bool = True
+    """print the system prompt too"""
+    output_dir: str | None = None
+    """also write the exchange to OUTPUT_DIR/<task>_seed<seed>/plan.json"""
+
+    def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ConfigError(f"--seed must be >= 0, got {self.seed}")
 
 
 class _PlanShown(PlanningError):
@@ -89,7 +96,7 @@ def print_exchange(cap: _Capture, cfg: PlanCommandConfig, out) -> None:
     if trace is not None:
         for m in trace.messages:
             if m["role"] == "system" and not cfg.system_prompt:
-                print(_rule("system prompt (not shown: --system_prompt false)"), file=out)
+                print(_rule("system prompt (not shown: --system_prompt False)"), file=out)
                 continue
             print(_rule(f"{m['role']} prompt"), file=out)
             print(m["content"], file=out)
@@ -138,22 +145,23 @@ def exchange_record(cap: _Capture) -> dict[str, Any]:
     return rec
 
 
-def cmd_plan(ns: argparse.Namespace) -> int:
+def cmd_plan(cfg: PlanCommandConfig) -> int:
+    """``hiwe plan``: run the episode up to the plan stage and print the exchange (see the module docstring)."""
     import sys
 
     from hiwe.env import TaskEnv
     from hiwe.pipeline import HiWEAgent
 
-    cfg: PlanCommandConfig = from_args(PlanCommandConfig, ns, getattr(ns, "config", None))
-    agent = HiWEAgent(AgentConfig(pointer=cfg.pointer, planner=cfg.planner))
+    agent = HiWEAgent(AgentConfig(pointer=cfg.pointer, planner=cfg.planner, hgm=cfg.hgm, motion=cfg.motion))
     cap = _Capture(agent.planner)
     agent.planner = cap
     env = TaskEnv(cfg.task)
     try:
         model = getattr(cap.inner, "model_name", None)
+        ablation = getattr(cfg.planner.backend_config(), "ablation", "none")
         print(f"task {cfg.task}  seed {cfg.seed}  pointer {cfg.pointer.backend}  planner {cfg.planner.backend}"
-              + (f"  model {model}" if model else "") + (f"  ablation {cfg.planner.ablation}"
-                                                         if cfg.planner.ablation != "none" else ""), flush=True)
+              + (f"  model {model}" if model else "") + (f"  ablation {ablation}" if ablation != "none" else ""),
+              flush=True)
         result, _ = agent.run_episode(env, cfg.seed, instruction=cfg.instruction)
     finally:
         env.close()
@@ -163,8 +171,8 @@ def cmd_plan(ns: argparse.Namespace) -> int:
         return 1
     print(f"instruction: {cap.scene.instruction}")
     print_exchange(cap, cfg, sys.stdout)
-    if cfg.output:
-        p = Path(cfg.output)
+    if cfg.output_dir:
+        p = Path(cfg.output_dir) / f"{cfg.task}_seed{cfg.seed}" / "plan.json"
         p.parent.mkdir(parents=True, exist_ok=True)
         rec = {"task": cfg.task, "seed": cfg.seed, "instruction": cap.scene.instruction, "config": to_dict(cfg)}
         p.write_text(json.dumps(rec | exchange_record(cap), indent=2, default=float))
@@ -172,14 +180,4 @@ def cmd_plan(ns: argparse.Namespace) -> int:
     return 0 if cap.plan_ is not None else 1
 
 
-def add_plan_command(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Add ``hiwe plan`` to the ``hiwe`` command's subparsers."""
-    p = subparsers.add_parser("plan", help="show the planner's prompt, answer and plan for one task and seed",
-                              description=(__doc__ or "").split("\n\n")[0])  # each flag's help has its default
-    p.add_argument("--config", help="YAML file with the same options (flags override it)")
-    add_arguments(p, PlanCommandConfig)
-    p.set_defaults(func=cmd_plan)
-    return p
-
-
-__all__ = ["PlanCommandConfig", "add_plan_command", "cmd_plan", "exchange_record", "print_exchange"]
+__all__ = ["PlanCommandConfig", "cmd_plan", "exchange_record", "print_exchange"]
