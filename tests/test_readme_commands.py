@@ -5,8 +5,11 @@ A README whose examples no longer parse (a renamed flag, a removed command) fail
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -66,3 +69,15 @@ def test_offline_readme_command_runs(args, tmp_path, monkeypatch, capsys):
     assert rc in (0, 1), out  # 1 = an episode that ran and failed its task check; 2 would be bad input
     if args[0] == "run":
         assert "outcome: " in out and list(tmp_path.glob("outputs/*/result.json"))
+
+
+def test_readme_python_examples_run(tmp_path):
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+    assert blocks
+    for i, code in enumerate(blocks):
+        script = tmp_path / f"example{i}.py"
+        script.write_text(code)
+        proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True,
+                              timeout=300, env=os.environ | {"MUJOCO_GL": "egl"})
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert proc.stdout.strip()  # the example prints what it shows

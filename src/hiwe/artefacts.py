@@ -15,14 +15,14 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import numpy as np
 
-    from hiwe.types import EpisodeResult
+    from hiwe.outcome import EpisodeResult
 
 POINTS_FILE, VIDEO_FILE, RESULT_FILE = "points.png", "episode.mp4", "result.json"
 VIDEO_FPS = 20
 
 
 def _field(artefacts: Any, name: str) -> Any:
-    """``artefacts.name`` of an :class:`~hiwe.types.EpisodeArtefacts` (or ``artefacts[name]`` of a plain dict);
+    """``artefacts.name`` of an :class:`~hiwe.outcome.EpisodeArtefacts` (or ``artefacts[name]`` of a plain dict);
     None when absent."""
     if artefacts is None:
         return None
@@ -53,7 +53,7 @@ def write_episode_artefacts(
 
     Args:
         out_dir: the episode's directory.
-        artefacts: the agent's :class:`~hiwe.types.EpisodeArtefacts` (a dict with the same keys is read too), or
+        artefacts: the agent's :class:`~hiwe.outcome.EpisodeArtefacts` (a dict with the same keys is read too), or
             None; its ``pointed`` answer drawn on its ``observation``'s camera gives :data:`POINTS_FILE`.
         record: when given, written as :data:`RESULT_FILE` (indented JSON) with ``"artefacts"`` set to the returned
             paths.

@@ -9,10 +9,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from hiwe.outcome import Evaluation
 from hiwe.sim.world import World, WorldBuilder, WorldConfig
 from hiwe.tasks import TASKS
 from hiwe.tasks.base import Task
-from hiwe.types import Evaluation
 
 
 class TaskEnv:

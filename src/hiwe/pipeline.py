@@ -28,18 +28,11 @@ from hiwe.geometry.lifting import lift_scene
 from hiwe.grasping.hgm import HGM, HGMConfig
 from hiwe.grasping.refine import grasp_steps, refine_plan
 from hiwe.motion.plan_executor import MotionConfig
+from hiwe.outcome import EpisodeArtefacts, EpisodeResult
 from hiwe.perception import POINTERS
 from hiwe.perception.config import PointerConfig, make_pointer
 from hiwe.planning.config import PlannerConfig
-from hiwe.types import (
-    EpisodeArtefacts,
-    EpisodeResult,
-    ObjectPoints2D,
-    Observation,
-    Plan,
-    Stage,
-    Workspace,
-)
+from hiwe.types import ObjectPoints2D, Observation, Plan, Stage, Workspace
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ MATRIX = ["--tasks", TASK, "--seeds", "2", "--episodes", "2"]
 
 
 def _cfg(out: Path, **kw) -> EvalConfig:
-    return EvalConfig(tasks=(TASK,), seeds=2, episodes=2, output=str(out), artefacts="none", **kw)
+    return EvalConfig(tasks=(TASK,), seeds=2, episodes=2, output_dir=str(out), artefacts="none", **kw)
 
 
 def _outcomes(records: list[dict]) -> dict:

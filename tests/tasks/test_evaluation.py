@@ -2,7 +2,7 @@
 
 import pytest
 
-from hiwe.types import Evaluation
+from hiwe.outcome import Evaluation
 
 
 def test_judge_names_predicates_and_joins_the_failing_reasons_in_order():

@@ -5,8 +5,8 @@ import pytest
 
 from hiwe.env import TaskEnv
 from hiwe.errors import UnknownNameError
+from hiwe.outcome import Evaluation
 from hiwe.tasks import TASKS
-from hiwe.types import Evaluation
 
 
 @pytest.fixture(scope="module", params=TASKS.names())

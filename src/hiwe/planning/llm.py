@@ -306,8 +306,8 @@ def _describe_error(e: Exception) -> str:
 def _exhausted(last: PlanningError, n: int, who: str) -> PlanningError:
     """``last``'s type, its message prefixed with the number of attempts; ``step`` / ``line`` kept."""
     prefix = "" if isinstance(last, LLMError) else f"{who}: "
-    err = type(last)(f"{prefix}no valid plan in {n} attempt{'s' if n != 1 else ''}; the last one: {last}")
-    err.step, err.line = last.step, last.line
+    err = type(last)(f"{prefix}no valid plan in {n} attempt{'s' if n != 1 else ''}; the last one: {last}",
+                     step=last.step, line=last.line)
     err.__cause__ = last
     return err
 

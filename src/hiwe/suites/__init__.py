@@ -4,7 +4,7 @@ judged by robosuite's own success checks).
 A suite is an object with ``tasks() -> list[str]`` and ``make_env(task, *, grasp_mode) -> env``; the env offers
 what :class:`hiwe.pipeline.HiWEAgent` uses: ``reset(seed) -> instruction``, ``world`` (the
 :class:`hiwe.sim.robot_world.RobotWorld` API), ``task`` (``name``, ``instructions``, ``relevant_objects``),
-``evaluate() ->`` :class:`hiwe.types.Evaluation` (named predicates, ``success``, ``reason``, ``info``) and
+``evaluate() ->`` :class:`hiwe.outcome.Evaluation` (named predicates, ``success``, ``reason``, ``info``) and
 ``close()``. Suites register like every other extension point::
 
     from hiwe.suites import SUITES

@@ -22,10 +22,10 @@ import mujoco
 import numpy as np
 
 from hiwe.errors import MissingDependencyError, UnknownNameError
+from hiwe.outcome import Evaluation
 from hiwe.sim.robot_world import ExitCloser
 from hiwe.suites.robosuite_tasks import ROBOSUITE_TASKS, RobosuiteTask
 from hiwe.suites.robosuite_world import CAMERAS, RobosuiteConfig, RobosuiteWorld
-from hiwe.types import Evaluation
 
 __all__ = ["CAMERAS", "SUITE", "RobosuiteConfig", "RobosuiteEnv", "RobosuiteSuite", "RobosuiteWorld"]
 

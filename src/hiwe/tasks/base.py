@@ -7,7 +7,7 @@ A task
 - places them for an episode from the episode's random generator (:meth:`Task.initialize_episode`);
 - samples its instruction (:meth:`Task.sample_instruction`);
 - judges the outcome from simulator state (:meth:`Task.evaluate`): named predicates, success when all hold, and a
-  reason (:class:`hiwe.types.Evaluation`; :meth:`Evaluation.judge` builds one from the checks below).
+  reason (:class:`hiwe.outcome.Evaluation`; :meth:`Evaluation.judge` builds one from the checks below).
 
 ``relevant_objects`` are the entities an ideal pointer should point at; only the *oracle* pointer reads them
 (privileged information, named as such).
@@ -22,8 +22,9 @@ import mujoco
 import numpy as np
 
 from hiwe.geometry.rotations import yaw_quat
+from hiwe.outcome import Evaluation
 from hiwe.sim.world import World, WorldBuilder
-from hiwe.types import Evaluation, Plan, Workspace
+from hiwe.types import Plan, Workspace
 
 #: One success condition: (predicate name, whether it holds, what to say when it does not).
 Check = tuple[str, bool, str]

@@ -7,11 +7,12 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
+from hiwe.outcome import Evaluation
 from hiwe.planning.protocol import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.articulated import geom_corners, in_front_view, joint_q, robot_clearance, set_joint_q
 from hiwe.tasks.base import Task
-from hiwe.types import Evaluation, Plan
+from hiwe.types import Plan
 
 #: Box outer size (x along the hinge, y across, z), wall thickness, metres (RLBench).
 BOX_SIZE = (0.35, 0.25, 0.15)

@@ -8,10 +8,11 @@ import mujoco
 import numpy as np
 
 from hiwe.geometry.rotations import mat_to_quat, rot_about
+from hiwe.outcome import Evaluation
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task
 from hiwe.tasks.colors import rgba
-from hiwe.types import Evaluation, Plan
+from hiwe.types import Plan
 
 _Y, _Z = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
 #: Cup: outer radius at the rim and at the bottom, height, wall and floor thickness, metres; wall segments.

@@ -7,12 +7,13 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
+from hiwe.outcome import Evaluation
 from hiwe.planning.protocol import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.articulated import in_front_view, robot_clearance
 from hiwe.tasks.base import Task
 from hiwe.tasks.colors import COLORS, rgba
-from hiwe.types import Evaluation, Plan
+from hiwe.types import Plan
 
 #: Jar body radius and height, neck radius and top, metres (RLBench: ~9.1 cm across, 10.6 cm tall).
 JAR_RADIUS, JAR_BODY_TOP = 0.0455, 0.096

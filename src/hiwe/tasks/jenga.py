@@ -14,10 +14,11 @@ import mujoco
 import numpy as np
 
 from hiwe.geometry.rotations import rot_about, yaw_of
+from hiwe.outcome import Evaluation
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task
 from hiwe.tasks.colors import rgba
-from hiwe.types import Evaluation, Plan
+from hiwe.types import Plan
 
 _Z = np.array([0.0, 0.0, 1.0])
 #: Stock RLBench brick (the tower's 14 static bricks): x, y, z edge lengths with the long axis along x, metres.

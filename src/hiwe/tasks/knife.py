@@ -8,9 +8,10 @@ import mujoco
 import numpy as np
 
 from hiwe.geometry.rotations import mat_to_quat, rot_about
+from hiwe.outcome import Evaluation
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task, footprint_contains
-from hiwe.types import Evaluation, Plan
+from hiwe.types import Plan
 
 _X, _Y, _Z = np.eye(3)
 #: Chopping board (x, y, z) edge lengths and its centre in the root frame, metres.

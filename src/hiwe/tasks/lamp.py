@@ -7,11 +7,12 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
+from hiwe.outcome import Evaluation
 from hiwe.planning.protocol import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.articulated import geom_corners, in_front_view, joint_q, robot_clearance, set_joint_q
 from hiwe.tasks.base import Task
-from hiwe.types import Evaluation, Plan
+from hiwe.types import Plan
 
 #: Button housing half sizes (our choice: a 6 x 6 x 3 cm block), metres.
 HOUSING_HALF = (0.03, 0.03, 0.015)

@@ -8,9 +8,10 @@ import mujoco
 import numpy as np
 
 from hiwe.geometry.rotations import mat_to_quat, rot_about
+from hiwe.outcome import Evaluation
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task, footprint_contains
-from hiwe.types import Evaluation, Plan
+from hiwe.types import Plan
 
 _X, _Z = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
 #: Container: floor (x, y) and thickness; walls: length, slant width, thickness, flare from the floor (degrees).

@@ -6,10 +6,11 @@ from typing import ClassVar
 
 import numpy as np
 
+from hiwe.outcome import Evaluation
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import BoxObject, Task
 from hiwe.tasks.colors import rgba
-from hiwe.types import Evaluation, Plan
+from hiwe.types import Plan
 
 _DISTRACTOR_COLORS = ("lime", "blue", "yellow", "cyan", "magenta", "orange", "purple", "teal", "azure", "white")
 

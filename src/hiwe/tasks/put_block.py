@@ -7,10 +7,11 @@ from typing import ClassVar
 import numpy as np
 
 from hiwe.geometry.rotations import rot_about
+from hiwe.outcome import Evaluation
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import BoxObject, Task, footprint_contains
 from hiwe.tasks.colors import rgba
-from hiwe.types import Evaluation, Plan
+from hiwe.types import Plan
 
 _INSTRUCTIONS = (
     "slide the block to target",

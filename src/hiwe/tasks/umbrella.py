@@ -8,9 +8,10 @@ import mujoco
 import numpy as np
 
 from hiwe.geometry.rotations import rot_about
+from hiwe.outcome import Evaluation
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task
-from hiwe.types import Evaluation, Plan
+from hiwe.types import Plan
 
 _Z = np.array([0.0, 0.0, 1.0])
 #: Stand: outer size (x, y, z), wall and floor thickness, metres.

@@ -7,11 +7,12 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
+from hiwe.outcome import Evaluation
 from hiwe.planning.protocol import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.articulated import in_front_view, joint_q, robot_clearance, set_joint_q
 from hiwe.tasks.base import Task
-from hiwe.types import Evaluation, Plan
+from hiwe.types import Plan
 
 #: Bottle: body radius and top, shoulder radius and top, neck radius and top, metres (RLBench: ~7.5 cm x 30 cm).
 BODY_R, BODY_TOP = 0.0375, 0.20

@@ -1,0 +1,119 @@
+"""The outcome stage's values: a task's judgement (:class:`Evaluation`), an episode's result
+(:class:`EpisodeResult`, with its typed :class:`~hiwe.errors.Failure`) and what each stage produced on the way
+(:class:`EpisodeArtefacts`). The conventions are those of :mod:`hiwe.types`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hiwe.errors import Failure
+from hiwe.types import Grasp, ObjectPoints2D, Observation, Plan, SceneDescription
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """A task's judgement of the current simulator state (the outcome stage's value).
+
+    Attributes:
+        predicates: the task's named success conditions and whether each holds (e.g. ``{"over_target": True,
+            "resting": True, "released": False}``), in the task's order; at least one.
+        reason: what failed, for a user ("" on success).
+        extras: measured quantities kept with the episode (``lifted_m``, ``lid_open_deg``, ...), by name, in order.
+    """
+
+    predicates: dict[str, bool]
+    reason: str = ""
+    extras: dict[str, object] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.predicates:
+            raise ValueError("Evaluation: a task judges at least one predicate")
+        object.__setattr__(self, "predicates", {k: bool(v) for k, v in self.predicates.items()})
+
+    @property
+    def success(self) -> bool:
+        """True when every predicate holds."""
+        return all(self.predicates.values())
+
+    @property
+    def info(self) -> dict[str, object]:
+        """What an episode stores of it (:attr:`EpisodeResult.info`): the extras, then ``reason``."""
+        return {**self.extras, "reason": self.reason}
+
+    @classmethod
+    def judge(cls, checks: list[tuple[str, bool, str]], **extras: object) -> Evaluation:
+        """From ``(name, holds, why)`` checks: ``reason`` joins, with "; ", the non-empty ``why`` of each that fails.
+
+        Args:
+            checks: predicate name, whether it holds, what to say when it does not ("": nothing).
+            **extras: measured quantities (see :attr:`extras`).
+        """
+        reason = "; ".join(why for _, ok, why in checks if not ok and why)
+        return cls({name: ok for name, ok, _ in checks}, reason, dict(extras))
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """The outcome of one episode.
+
+    Attributes:
+        task: task name.
+        seed: episode seed.
+        instruction: the instruction used.
+        success: the task's success check.
+        failure: why it did not succeed (the stage, the error type, the message); None on success.
+        timings_s: stage -> wall seconds spent in it (summed over calls).
+        sim_time_s: simulated seconds executed.
+        config: the run's configuration, as plain data.
+        info: task-specific details from ``evaluate()`` and artefact paths.
+    """
+
+    task: str
+    seed: int
+    instruction: str
+    success: bool
+    failure: Failure | None
+    timings_s: dict[str, float]
+    sim_time_s: float = 0.0
+    config: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def failed_stage(self) -> str | None:
+        """The stage that failed (None on success or when the task check alone failed), as stored in records."""
+        return self.failure.failed_stage if self.failure is not None else None
+
+    @property
+    def failure_reason(self) -> str:
+        """``"ErrorType: message"`` or ``"task check failed: reason"``; "" on success (as stored in records)."""
+        return self.failure.reason if self.failure is not None else ""
+
+
+@dataclass
+class EpisodeArtefacts:
+    """What one episode produced, stage by stage; a field stays None when its stage was not reached.
+
+    The agent fills it as the episode proceeds (so it is not frozen); after ``run_episode`` returns it is a
+    record, read by the artefact writers.
+
+    Attributes:
+        observation: the observation the pointer saw.
+        pointed: the first pointed camera's answer (pictures; the view of the ``2d`` planner ablation).
+        pointed_views: every pointed camera's answer, in the configured order.
+        pointing_failures: camera -> ``"ErrorType: message"`` for the views whose pointing failed.
+        scene: the lifted scene the planner read (an :class:`ImageScene` when the planner reads the image).
+        plan: the planner's plan, before HGM refined its grasps.
+        grasps: HGM's grasps, one per ``grasp=`` waypoint, in plan order.
+        executed_plan: the plan executed (grasp waypoints and their pre-grasps replaced by HGM's poses).
+        segments: per-segment motion records (dicts of timings and errors), in execution order.
+    """
+
+    observation: Observation | None = None
+    pointed: ObjectPoints2D | None = None
+    pointed_views: list[ObjectPoints2D] | None = None
+    pointing_failures: dict[str, str] | None = None
+    scene: SceneDescription | None = None
+    plan: Plan | None = None
+    grasps: list[Grasp] | None = None
+    executed_plan: Plan | None = None
+    segments: list[dict] | None = None
