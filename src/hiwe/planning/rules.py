@@ -32,14 +32,17 @@ nothing is clamped; a target outside raises :class:`hiwe.errors.OutOfWorkspaceEr
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
+from hiwe.config import with_options
 from hiwe.errors import ConfigError, OutOfWorkspaceError, PlanningError
 from hiwe.geometry.top_down import top_down_yaw, top_down_yaw_closing
 from hiwe.planning.base import Planner, register_planner
+from hiwe.planning.config import RulesPlannerConfig
 from hiwe.planning.instruction import NOUNS, name_words, parse_instruction, resolve_object
 from hiwe.planning.protocol import MAX_WAYPOINTS, move_line, parse_plan
 from hiwe.registry import Registry
@@ -108,64 +111,40 @@ RULE_SKILLS.add("stack", "hiwe.planning.skills.stack:STACK")
 class RulesPlanner(Planner):
     """Scripted, non-LLM baseline planner (see the module docstring for its skills and geometry).
 
-    Args (keyword only; metres unless stated):
-        pregrasp_height: height of the pre-grasp waypoint above the object's top.
-        lift_z: absolute TCP height after lifting (pick-and-lift; the minimum carry height of put). 0.15 m: a
-            top-down Panda cannot hold its TCP above ~0.2 m closer than ~0.22 m to its base.
-        typical_height: typical graspable height; the grasp is half of it below the object's top.
-        min_grasp_z: lowest grasp TCP height above the table.
-        place_clearance: gap between the carried block's bottom and the target's top surface when opening.
-        retreat_height: how far the TCP retreats upwards after placing or pushing.
-        obstacle_clearance: gap kept between a carried object's bottom and the obstacle points under its path.
-        corridor: half-width of the strip around the carry path in which obstacle points count.
-        put_skill: ``"pick_and_place"`` (default) or ``"push"``.
-        push_standoff: distance between the fingers and the block's back face before a push.
+    Args:
+        config: the options (:class:`hiwe.planning.config.RulesPlannerConfig`, metres unless stated):
+            ``pregrasp_height`` above the object's top; ``lift_z``, the absolute TCP height after lifting (the
+            minimum carry height of put; 0.15 m: a top-down Panda cannot hold its TCP above ~0.2 m closer than
+            ~0.22 m to its base); ``typical_height``, the grasp is half of it below the object's top;
+            ``min_grasp_z``; ``place_clearance`` between the carried block's bottom and the target's top when
+            opening; ``retreat_height`` after placing or pushing; ``obstacle_clearance`` between a carried
+            object's bottom and the obstacle points under its path; ``corridor``, the half-width of the strip
+            around the carry path in which obstacle points count; ``put_skill`` (``pick_and_place`` or ``push``);
+            ``push_standoff`` between the fingers and the block's back face before a push.
+        **options: fields of the config to change (``RulesPlanner(put_skill="push")``).
     """
 
     #: the open_wine and jenga skills correct the pointed points for where the camera saw them from (its pose and
     #: focal length), when the scene is an :class:`~hiwe.types.ImageScene`.
     reads_image = True
 
-    def __init__(
-        self,
-        *,
-        pregrasp_height: float = 0.10,
-        lift_z: float = 0.15,
-        typical_height: float = 0.05,
-        min_grasp_z: float = 0.015,
-        place_clearance: float = 0.01,
-        retreat_height: float = 0.10,
-        obstacle_clearance: float = 0.03,
-        corridor: float = 0.08,
-        put_skill: str = "pick_and_place",
-        push_standoff: float = 0.05,
-    ) -> None:
-        if put_skill not in ("pick_and_place", "push"):
-            raise ConfigError(f"rules planner: put_skill must be 'pick_and_place' or 'push', got {put_skill!r}")
-        values = dict(
-            pregrasp_height=pregrasp_height,
-            lift_z=lift_z,
-            typical_height=typical_height,
-            min_grasp_z=min_grasp_z,
-            place_clearance=place_clearance,
-            retreat_height=retreat_height,
-            obstacle_clearance=obstacle_clearance,
-            corridor=corridor,
-            push_standoff=push_standoff,
-        )
+    @classmethod
+    def from_config(cls, config: object | None) -> Planner:
+        """Construct from the ``rules`` section of the planner config."""
+        return cls(config)  # type: ignore[arg-type]
+
+    def __init__(self, config: RulesPlannerConfig | None = None, **options: Any) -> None:
+        config = with_options(config or RulesPlannerConfig(), options, what="rules planner")
+        if config.put_skill not in ("pick_and_place", "push"):
+            raise ConfigError(f"rules planner: put_skill must be 'pick_and_place' or 'push', got {config.put_skill!r}")
+        values = {f.name: getattr(config, f.name) for f in dataclasses.fields(config) if f.name != "put_skill"}
         bad = {k: v for k, v in values.items() if not (np.isfinite(v) and v >= 0)}
         if bad:
             raise ConfigError(f"rules planner: options must be finite and >= 0 (metres), got {bad}")
-        self.pregrasp_height = float(pregrasp_height)
-        self.lift_z = float(lift_z)
-        self.typical_height = float(typical_height)
-        self.min_grasp_z = float(min_grasp_z)
-        self.place_clearance = float(place_clearance)
-        self.retreat_height = float(retreat_height)
-        self.obstacle_clearance = float(obstacle_clearance)
-        self.corridor = float(corridor)
-        self.put_skill = put_skill
-        self.push_standoff = float(push_standoff)
+        self.config = config
+        for name, value in values.items():  # the skills read them as attributes (pregrasp_height, lift_z, ...)
+            setattr(self, name, float(value))
+        self.put_skill = config.put_skill
 
     # -- the contract --------------------------------------------------------------------------------------------
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from hiwe.geometry.rotations import yaw_quat
 from hiwe.outcome import Evaluation
+from hiwe.planning.protocol import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.types import Plan, Workspace
 
@@ -84,6 +85,30 @@ class Task:
         from hiwe.planning.protocol import parse_plan
 
         return parse_plan("\n".join(lines), Workspace())
+
+    @staticmethod
+    def pick_lines(g: np.ndarray, yaw: float, above_z: float, lift_z: float) -> list[str]:
+        """A reference plan's top-down pick, in the one plan writer's lines: open; above the grasp ``g`` at
+        height ``above_z``; straight down to ``g``; close; straight up to ``lift_z`` (world frame, metres; the
+        finger yaw in degrees)."""
+        return [
+            "open",
+            move_line((g[0], g[1], above_z), approach="down", yaw=yaw, yaw_decimals=2),
+            move_line(g, approach="down", yaw=yaw, linear=True, yaw_decimals=2),
+            "close",
+            move_line((g[0], g[1], lift_z), linear=True),
+        ]
+
+    @staticmethod
+    def place_lines(t: np.ndarray, carry_z: float, release_z: float, retreat_z: float) -> list[str]:
+        """A reference plan's put-down over ``t``: across at height ``carry_z``, straight down to ``release_z``,
+        open, straight up to ``retreat_z`` (world frame, metres)."""
+        return [
+            move_line((t[0], t[1], carry_z)),
+            move_line((t[0], t[1], release_z), linear=True),
+            "open",
+            move_line((t[0], t[1], retreat_z), linear=True),
+        ]
 
     @staticmethod
     def top_down_yaw(box_yaw: float) -> float:

@@ -107,13 +107,7 @@ class PickupCup(Task):
         r = R_TOP - WALL / 2 - PINCH_DEPTH * (R_TOP - R_BOTTOM) / HEIGHT
         g = np.array([c[0] + d[0] * r, c[1] + d[1] * r, c[2] + HEIGHT - PINCH_DEPTH])
         yaw = (float(np.rad2deg(np.arctan2(d[0], d[1]))) + 90.0) % 180.0 - 90.0
-        return self.plan_from_lines([
-            "open",
-            f"move {g[0]:.4f} {g[1]:.4f} {g[2] + 0.07:.4f} approach=down yaw={yaw:.2f}",
-            f"move {g[0]:.4f} {g[1]:.4f} {g[2]:.4f} approach=down yaw={yaw:.2f} linear",
-            "close",
-            f"move {g[0]:.4f} {g[1]:.4f} {g[2] + 0.15:.4f} linear",
-        ])
+        return self.plan_from_lines(self.pick_lines(g, yaw, g[2] + 0.07, g[2] + 0.15))
 
     def _grasped(self, world: World) -> bool:
         if world.attached == "red cup":

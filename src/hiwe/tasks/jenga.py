@@ -15,6 +15,7 @@ import numpy as np
 
 from hiwe.geometry.rotations import rot_about, yaw_of
 from hiwe.outcome import Evaluation
+from hiwe.planning.protocol import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task
 from hiwe.tasks.colors import rgba
@@ -119,18 +120,14 @@ class _JengaScene(Task):
         """A root-frame point (x, y along the brick's axis, z) in the world frame."""
         return self._root + _rz(self._yaw) @ np.asarray(xyz, dtype=float)
 
-    def _approach(self) -> str:
-        """Protocol options of the grasp / push orientation: towards the tower along the brick's axis, pitched
+    def _oriented(self, p: np.ndarray, *, linear: bool = False) -> str:
+        """A move to ``p`` in the grasp / push orientation: towards the tower along the brick's axis, pitched
         :attr:`PITCH_DEG` down, fingers closing horizontally across the brick."""
         c, s = np.cos(np.deg2rad(self.PITCH_DEG)), np.sin(np.deg2rad(self.PITCH_DEG))
         a = -self._axis * c - _Z * s
         closing = np.cross(_Z, self._axis)  # horizontal, across the brick
         yaw = yaw_of(np.column_stack([closing, np.cross(a, closing), a]))
-        return f"approach=({a[0]:.4f},{a[1]:.4f},{a[2]:.4f}) yaw={yaw:.2f}"
-
-    @staticmethod
-    def _fmt(p: np.ndarray) -> str:
-        return f"{p[0]:.4f} {p[1]:.4f} {p[2]:.4f}"
+        return move_line(p, approach=a, yaw=yaw, linear=linear, yaw_decimals=2)
 
 
 class PlayJenga(_JengaScene):
@@ -170,13 +167,12 @@ class PlayJenga(_JengaScene):
         p, _ = self.pose_of(world, "protruding block")
         u = self._axis
         end = p + u * (TARGET[1] / 2)  # centre of the brick's outer end face
-        app = self._approach()
         return self.plan_from_lines([
             "open",
-            f"move {self._fmt(end + u * 0.05)} {app}",
-            f"move {self._fmt(end - u * 0.03)} {app} linear",
+            self._oriented(end + u * 0.05),
+            self._oriented(end - u * 0.03, linear=True),
             "close",
-            f"move {self._fmt(end + u * 0.13)} linear",
+            move_line(end + u * 0.13, linear=True),
         ])
 
     def evaluate(self, world: World) -> Evaluation:
@@ -224,12 +220,11 @@ class InsertBlock(_JengaScene):
         tip = 0.013 * np.cos(np.deg2rad(self.PITCH_DEG)) + 0.01 * np.sin(np.deg2rad(self.PITCH_DEG))
         stop = p + u * (face_d + tip + 0.002)
         stop[2] = p[2]
-        app = self._approach()
         return self.plan_from_lines([
             "close",
-            f"move {self._fmt(end + u * (tip + 0.05))} {app}",
-            f"move {self._fmt(stop)} linear",
-            f"move {self._fmt(stop + u * 0.08)} linear",
+            self._oriented(end + u * (tip + 0.05)),
+            move_line(stop, linear=True),
+            move_line(stop + u * 0.08, linear=True),
         ])
 
     def evaluate(self, world: World) -> Evaluation:

@@ -9,6 +9,7 @@ import numpy as np
 
 from hiwe.geometry.rotations import mat_to_quat, rot_about
 from hiwe.outcome import Evaluation
+from hiwe.planning.protocol import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import Task, footprint_contains
 from hiwe.types import Plan
@@ -145,18 +146,10 @@ class PutKnife(Task):
         # the knife spans 0.022 behind to 0.198 ahead of the TCP along u: its middle is 0.088 ahead
         lay = board - u * 0.088
         lay_z = BOARD[2] + 0.05
-        app = f"approach=({u[0]:.4f},{u[1]:.4f},0) yaw=0"
-        lift = g[2] + 0.15
-        return self.plan_from_lines([
-            "open",
-            f"move {g[0]:.4f} {g[1]:.4f} {top[2] + 0.06:.4f} approach=down yaw={yaw:.2f}",
-            f"move {g[0]:.4f} {g[1]:.4f} {g[2]:.4f} approach=down yaw={yaw:.2f} linear",
-            "close",
-            f"move {g[0]:.4f} {g[1]:.4f} {lift:.4f} linear",
-            f"move {lay[0]:.4f} {lay[1]:.4f} {lay_z + 0.10:.4f} {app}",
-            f"move {lay[0]:.4f} {lay[1]:.4f} {lay_z:.4f} linear",
-            "open",
-            f"move {lay[0]:.4f} {lay[1]:.4f} {lay_z + 0.10:.4f} linear",
+        return self.plan_from_lines(self.pick_lines(g, yaw, top[2] + 0.06, g[2] + 0.15) + [
+            move_line((lay[0], lay[1], lay_z + 0.10), approach=np.array([u[0], u[1], 0.0]), yaw=0.0,
+                      yaw_decimals=2),
+            *self.place_lines(lay, lay_z + 0.10, lay_z, lay_z + 0.10)[1:],
         ])
 
     def evaluate(self, world: World) -> Evaluation:

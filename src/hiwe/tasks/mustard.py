@@ -104,17 +104,8 @@ class SortMustard(Task):
         t, _ = self.pose_of(world, "container")
         release = t[2] + FLOOR[2] + 0.015 + below
         carry = 0.25
-        return self.plan_from_lines([
-            "open",
-            f"move {g[0]:.4f} {g[1]:.4f} {g[2] + 0.10:.4f} approach=down yaw={yaw:.2f}",
-            f"move {g[0]:.4f} {g[1]:.4f} {g[2]:.4f} approach=down yaw={yaw:.2f} linear",
-            "close",
-            f"move {g[0]:.4f} {g[1]:.4f} {carry:.4f} linear",
-            f"move {t[0]:.4f} {t[1]:.4f} {carry:.4f}",
-            f"move {t[0]:.4f} {t[1]:.4f} {release:.4f} linear",
-            "open",
-            f"move {t[0]:.4f} {t[1]:.4f} {release + 0.10:.4f} linear",
-        ])
+        return self.plan_from_lines(self.pick_lines(g, yaw, g[2] + 0.10, carry)
+                                    + self.place_lines(t, carry, release, release + 0.10))
 
     def evaluate(self, world: World) -> Evaluation:
         p, R = self.pose_of(world, "mustard bottle")

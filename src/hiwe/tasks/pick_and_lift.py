@@ -66,14 +66,7 @@ class PickAndLift(Task):
         """PRIVILEGED: top-down grasp of the true red block across its faces, lift to 0.15 m."""
         p, _ = self.pose_of(world, "red block")
         yaw = self.top_down_yaw(self.yaw_of(world, "red block"))
-        x, y = p[0], p[1]
-        return self.plan_from_lines([
-            "open",
-            f"move {x:.4f} {y:.4f} 0.1200 approach=down yaw={yaw:.2f}",
-            f"move {x:.4f} {y:.4f} {p[2]:.4f} approach=down yaw={yaw:.2f} linear",
-            "close",
-            f"move {x:.4f} {y:.4f} 0.1500 linear",
-        ])
+        return self.plan_from_lines(self.pick_lines(p, yaw, 0.12, 0.15))
 
     def evaluate(self, world: World) -> Evaluation:
         return self.lifted_evaluation(world, "red block", self._z0, self.LIFT, "red block")

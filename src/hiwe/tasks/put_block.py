@@ -80,19 +80,9 @@ class PutBlock(Task):
         p, _ = self.pose_of(world, "block")
         t, _ = self.pose_of(world, "target")
         yaw = self.top_down_yaw(self.yaw_of(world, "block"))
-        grasp_z = p[2]  # block centre
         release_z = t[2] + 0.0005 + 0.01 + self.BLOCK / 2
-        return self.plan_from_lines([
-            "open",
-            f"move {p[0]:.4f} {p[1]:.4f} 0.1300 approach=down yaw={yaw:.2f}",
-            f"move {p[0]:.4f} {p[1]:.4f} {grasp_z:.4f} approach=down yaw={yaw:.2f} linear",
-            "close",
-            f"move {p[0]:.4f} {p[1]:.4f} 0.1500 linear",
-            f"move {t[0]:.4f} {t[1]:.4f} 0.1500",
-            f"move {t[0]:.4f} {t[1]:.4f} {release_z:.4f} linear",
-            "open",
-            f"move {t[0]:.4f} {t[1]:.4f} {release_z + 0.08:.4f} linear",
-        ])
+        return self.plan_from_lines(self.pick_lines(p, yaw, 0.13, 0.15)  # grasped at the block's centre
+                                    + self.place_lines(t, 0.15, release_z, release_z + 0.08))
 
     def _on_target(self, p: np.ndarray, Rb: np.ndarray, t: np.ndarray, Rt: np.ndarray) -> tuple[bool, str]:
         """(the block, at ``p`` with rotation ``Rb``, is on the target at ``t`` / ``Rt``; the reason if not)."""

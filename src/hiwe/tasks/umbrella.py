@@ -107,13 +107,7 @@ class TakeUmbrella(Task):
         p, R = self.pose_of(world, "umbrella")
         top = p + R @ np.array([0.0, 0.0, HANDLE[2]])
         g = top - R[:, 2] * 0.022
-        return self.plan_from_lines([
-            "open",
-            f"move {g[0]:.4f} {g[1]:.4f} {top[2] + 0.06:.4f} approach=down yaw=0",
-            f"move {g[0]:.4f} {g[1]:.4f} {g[2]:.4f} approach=down yaw=0 linear",
-            "close",
-            f"move {g[0]:.4f} {g[1]:.4f} {g[2] + 0.22:.4f} linear",
-        ])
+        return self.plan_from_lines(self.pick_lines(g, 0.0, top[2] + 0.06, g[2] + 0.22))
 
     def evaluate(self, world: World) -> Evaluation:
         return self.lifted_evaluation(world, "umbrella", self._z0, self.LIFT, "umbrella")

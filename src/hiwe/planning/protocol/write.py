@@ -69,6 +69,7 @@ def move_line(
     grasp: str | None = None,
     note: str = "",
     decimals: int = 4,
+    yaw_decimals: int = 1,
 ) -> str:
     """One ``move`` line of the plan protocol, as scripted plans write it.
 
@@ -82,6 +83,7 @@ def move_line(
         grasp: object name for a grasp waypoint.
         note: a comment written after the step.
         decimals: decimals of the position (metres).
+        yaw_decimals: decimals of the yaw (degrees).
     """
     ap = yaw_text = None
     if approach is not None:
@@ -92,7 +94,7 @@ def move_line(
             ap = f"({_fmt(a[0], 4)},{_fmt(a[1], 4)},{_fmt(a[2], 4)})"
             if closing is not None:
                 yaw = yaw_for(a, closing)
-        yaw_text = f"{0.0 if yaw is None else float(yaw):.1f}"
+        yaw_text = f"{0.0 if yaw is None else float(yaw):.{yaw_decimals}f}"
     xyz = [_fmt(p[0], decimals), _fmt(p[1], decimals), _fmt(p[2], decimals)]
     return _move_text(xyz, ap, yaw_text, linear, grasp, note)
 
