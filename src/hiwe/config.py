@@ -59,6 +59,9 @@ def _one_line(event: Any) -> None:
         raise ConfigError(f"unrecognized arguments: {' '.join(event.tokens)} (--help lists the options)")
     if isinstance(event, te.BadValue):
         raise ConfigError(f"{flag}: a value is missing")
+    if isinstance(event, te.MissingArgs):
+        names = ", ".join(a.arg.display_name() for a in event.missing_arguments)
+        raise ConfigError(f"missing required argument(s): {names} (--help lists the options)")
 
 
 def parse(cls: type[T], args: Sequence[str], *, prog: str | None = None, description: str | None = None) -> T:

@@ -196,10 +196,11 @@ def test_exceptions_crashes_and_timeouts_are_recorded_and_the_run_goes_on(tmp_pa
     by = {r["variant"]: r for r in run.records}
     assert set(by) == {"sleepy", "buggy", "crashy", "oracle"}
     assert by["buggy"]["outcome"] == "error" and by["buggy"]["failed_stage"] == "error"
-    assert "ZeroDivisionError" in by["buggy"]["failure_reason"] and "1 / 0" in by["buggy"]["traceback"]
+    assert by["buggy"]["error_type"] == "ZeroDivisionError" and "1 / 0" in by["buggy"]["traceback"]
     assert by["crashy"]["outcome"] == "error" and by["crashy"]["failed_stage"] == "crash"
     assert "exit code 3" in by["crashy"]["failure_reason"]
     assert by["sleepy"]["failed_stage"] == "timeout" and by["sleepy"]["wall_s"] >= 25.0
+    assert by["sleepy"]["error_type"] == "TimeoutError" and "error_type" not in by["oracle"]
     assert by["oracle"]["outcome"] == "success"  # the run went on after the bug, the crash and the timeout
     # a configuration error is not an episode outcome: nothing stored, the variant reported, its episodes skipped
     assert "misconfigured" not in by and "needs a model directory" in run.config_errors["misconfigured"]

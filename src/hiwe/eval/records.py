@@ -86,6 +86,9 @@ class EpisodeRecord:
         finished: ISO 8601 UTC time the record was made.
         hiwe_version: the package version that made it.
         traceback: the last frames of the traceback of an error ("" otherwise; not stored when empty).
+        error_type: :attr:`hiwe.errors.Failure.error_type` of a failed episode (the exception's class name,
+            ``task_check``, ``WorkerCrash``-like names of the backend); "" on success and not stored then. Older
+            runs lack the key.
     """
 
     key: str
@@ -110,12 +113,14 @@ class EpisodeRecord:
     finished: str
     hiwe_version: str
     traceback: str = ""
+    error_type: str = ""
 
     def to_json(self) -> dict[str, Any]:
         """The record as the store writes it: the fields in order, ``traceback`` only when there is one."""
         out = {f.name: getattr(self, f.name) for f in fields(self)}
-        if not self.traceback:
-            del out["traceback"]
+        for optional in ("traceback", "error_type"):
+            if not out[optional]:
+                del out[optional]
         return out
 
     @classmethod
@@ -123,7 +128,7 @@ class EpisodeRecord:
         """A record from a stored line (:meth:`to_json`'s output); keys it does not know are ignored.
 
         Raises:
-            TypeError: a field other than ``traceback`` is missing.
+            TypeError: a field other than ``traceback`` and ``error_type`` is missing.
         """
         names = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in data.items() if k in names})

@@ -62,7 +62,7 @@ def error_record(item: EpisodeItem, failure: Failure, *, wall_s: float = 0.0, tb
     return _record(
         item, worker=worker, outcome="error" if failure.stage in ERROR_STAGES else "failure", success=False,
         failed_stage=failure.failed_stage, failure_reason=failure.reason, instruction="", timings_s={},
-        wall_s=round(wall_s, 4), sim_time_s=0.0, info={}, artefacts={}, traceback=tb,
+        wall_s=round(wall_s, 4), sim_time_s=0.0, info={}, artefacts={}, traceback=tb, error_type=failure.error_type,
     )
 
 
@@ -140,6 +140,7 @@ def run_item(item: EpisodeItem, cache: WorkerCache) -> EpisodeRecord:
         failed_stage=result.failed_stage, failure_reason=result.failure_reason, instruction=result.instruction,
         timings_s={k: round(v, 5) for k, v in result.timings_s.items()}, wall_s=round(wall, 4),
         sim_time_s=round(result.sim_time_s, 4), info=result.info, artefacts=paths,
+        error_type=result.failure.error_type if result.failure is not None else "",
     )
 
 
