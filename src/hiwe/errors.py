@@ -156,7 +156,7 @@ CONFIG, TASK_CHECK, ERROR, CRASH, TIMEOUT = "config", "task_check", "error", "cr
 
 @dataclass(frozen=True)
 class Failure:
-    """Why an episode did not succeed (re-exported by :mod:`hiwe.types`).
+    """Why an episode did not succeed (:attr:`hiwe.outcome.EpisodeResult.failure`).
 
     Attributes:
         stage: a :class:`~hiwe.stages.Stage` value, or one of :data:`CONFIG`, :data:`TASK_CHECK`, :data:`ERROR`,
