@@ -51,18 +51,21 @@ def test_error_records_keep_the_stored_keys_and_round_trip(tmp_path):
                          wall_s=1.23456, worker="h:1")
     assert crash.outcome == "error" and crash.failed_stage == "crash"
     assert crash.failure_reason == "worker process h:1 died (exit code 3)" and crash.wall_s == 1.2346
-    assert list(crash.to_json()) == STORED_KEYS  # no traceback key when there is none
+    assert list(crash.to_json()) == STORED_KEYS + ["error_type"]  # no traceback key when there is none
+    assert crash.error_type == "ProcessExpired"
     assert crash.config == {"agent": {"a": 1}, "world": {"grasp_mode": "friction"}, "task": "put_block",
                             "suite": "hiwe", "seed": 1, "episode": 2, "episode_seed": 10_002}
     typed = error_record(_item(key="k2"), failure_from_exception(IKError("unreachable")), tb="Traceback ...")
     assert typed.outcome == "failure" and typed.failed_stage == "motion"
-    assert list(typed.to_json()) == STORED_KEYS + ["traceback"]
+    assert list(typed.to_json()) == STORED_KEYS + ["traceback", "error_type"] and typed.error_type == "IKError"
     with ResultStore(tmp_path) as st:
         st.append(crash)
         st.append(typed)
         assert st.records["k2"]["failure_reason"] == "IKError: unreachable"
     back = [EpisodeRecord.from_json(r) for r in read_records(tmp_path)]
     assert back == [crash, typed]
+    older = {k: v for k, v in crash.to_json().items() if k != "error_type"}  # a line stored before error_type
+    assert EpisodeRecord.from_json(older).error_type == ""
 
 
 def test_inline_backend_skips_what_it_is_told_and_unknown_backends_are_refused():
