@@ -118,7 +118,7 @@ def main() -> None:
             f"{' --tasks ' + args.tasks if args.tasks else ''} --write BENCHMARKS.md` (commit {git_rev()}). "
             f"Machine: {machine()}.",
             f"Equivalent CLI for the oracle: `hiwe point-eval --pointer.backend oracle --scenes {args.scenes} --runs "
-            f"{args.runs}{' --tasks ' + args.tasks if args.tasks else ''}`.",
+            f"{args.runs}{' --tasks ' + args.tasks.replace(',', ' ') if args.tasks else ''}`.",
             "",
             "Metric: % of predicted points inside the target mask (points outside the image and failed answers "
             f"are misses), mean ± sample std over {args.runs} runs; each run has its own scenes. Data: the "

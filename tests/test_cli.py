@@ -15,6 +15,11 @@ BAD = [
     (["run", "--planner.openai.response_format", "xml"], "--planner.openai.response_format: invalid choice 'xml'"),
     (["run", "--pointer.qwen.model", "/ckpt"], "--pointer.qwen.model is set, but --pointer.backend is 'oracle'"),
     (["run", "--pointer.n_points", "0"], "--pointer.n_points must be >= 1"),
+    (["run", "--pointer.n_points", "2"], "--pointer.n_points must be >= 3 for the oracle"),
+    (["run", "--pointer.oracle.erode", "-1"], "--pointer.oracle.erode must be >= 0"),
+    (["run", "--pointer.backend", "qwen"], "needs a model: --pointer.qwen.model"),
+    (["run", "--motion.max_joint_speed", "-1"], "--motion.max_joint_speed and --motion.rrt_timeout_s must be > 0"),
+    (["point-eval", "--pointer.cameras", "front", "wrist"], "use --pointer.camera, not --pointer.cameras"),
     (["run", "--task", "nope"], "unknown task 'nope'; valid: "),
     (["run", "--planner.backend", "gpt-9"], "unknown planner 'gpt-9'; valid: "),
     (["run", "--frobnicate", "1"], "unrecognized arguments: --frobnicate 1"),
@@ -55,6 +60,20 @@ def test_yaml_file_gives_the_same_tree_and_flags_override_it(tmp_path):
     cfg_file.write_text("hgm: {selektion: random}\n")
     with pytest.raises(ConfigError, match="unrecognized arguments: --hgm.selektion"):
         parse_command(["run", "--config", str(cfg_file)])
+
+
+def test_a_broken_yaml_file_is_a_one_line_error(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("hgm: [unclosed\n")
+    assert main(["run", f"--config={bad}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "not valid YAML" in err
+
+
+def test_yaml_strings_that_look_like_flags_stay_values(tmp_path):
+    f = tmp_path / "run.yaml"
+    f.write_text('instruction: "--seed 3"\n')
+    assert parse_command(["run", "--config", str(f)])[1].instruction == "--seed 3"
 
 
 def test_string_values_stay_strings():

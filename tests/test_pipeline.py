@@ -128,3 +128,5 @@ def test_cli_user_instruction_overrides_the_task(tmp_path, capsys, fixed_planner
     record = json.loads((tmp_path / "pick_and_lift_seed0" / "result.json").read_text())
     assert record["instruction"] == "do a little dance" and record["success"] is False
     assert record["failed_stage"] is None and record["failure_reason"].startswith("task check failed: ")
+    assert record["error_type"] == "task_check" and record["info"]["predicates"]  # the task's named checks
+    assert not all(record["info"]["predicates"].values())

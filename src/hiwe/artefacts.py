@@ -22,13 +22,8 @@ VIDEO_FPS = 20
 
 
 def _field(artefacts: Any, name: str) -> Any:
-    """``artefacts.name`` of an :class:`~hiwe.outcome.EpisodeArtefacts` (or ``artefacts[name]`` of a plain dict);
-    None when absent."""
-    if artefacts is None:
-        return None
-    if isinstance(artefacts, dict):
-        return artefacts.get(name)
-    return getattr(artefacts, name, None)
+    """``artefacts.name`` of an :class:`~hiwe.outcome.EpisodeArtefacts`; None when absent."""
+    return getattr(artefacts, name, None) if artefacts is not None else None
 
 
 def episode_record(result: EpisodeResult, config: dict) -> dict:
@@ -37,6 +32,7 @@ def episode_record(result: EpisodeResult, config: dict) -> dict:
     return {
         "task": result.task, "seed": result.seed, "instruction": result.instruction, "success": result.success,
         "failed_stage": result.failed_stage, "failure_reason": result.failure_reason,
+        "error_type": result.failure.error_type if result.failure is not None else "",
         "timings_s": result.timings_s, "sim_time_s": result.sim_time_s, "config": config, "info": result.info,
     }
 
@@ -53,7 +49,7 @@ def write_episode_artefacts(
 
     Args:
         out_dir: the episode's directory.
-        artefacts: the agent's :class:`~hiwe.outcome.EpisodeArtefacts` (a dict with the same keys is read too), or
+        artefacts: the agent's :class:`~hiwe.outcome.EpisodeArtefacts`, or
             None; its ``pointed`` answer drawn on its ``observation``'s camera gives :data:`POINTS_FILE`.
         record: when given, written as :data:`RESULT_FILE` (indented JSON) with ``"artefacts"`` set to the returned
             paths.

@@ -29,7 +29,8 @@ T = TypeVar("T")
 
 def tree_to_args(tree: dict, prefix: str = "") -> list[str]:
     """Flags that say what the (nested) mapping ``tree`` says: ``{"hgm": {"use_rgb": False}}`` ->
-    ``["--hgm.use_rgb", "False"]``; lists become several values, None becomes ``None``."""
+    ``["--hgm.use_rgb=False"]``; a scalar is written ``--name=value`` (so a value starting with ``--`` stays a
+    value), a list as several values, None as ``None`` (the string ``"None"`` reads as None too)."""
     if not isinstance(tree, dict):
         raise ConfigError(f"expected a mapping{f' at {prefix[:-1]!r}' if prefix else ''}, got {tree!r}")
     args: list[str] = []
@@ -40,7 +41,7 @@ def tree_to_args(tree: dict, prefix: str = "") -> list[str]:
         elif isinstance(value, (list, tuple)):
             args += [f"--{name}", *(str(v) for v in value)]
         else:
-            args += [f"--{name}", str(value)]
+            args.append(f"--{name}={value}")
     return args
 
 
@@ -75,15 +76,23 @@ def parse(cls: type[T], args: Sequence[str], *, prog: str | None = None, descrip
     from tyro import _errors as te
 
     args = list(args)
-    if "--config" in args:
-        i = args.index("--config")
-        if i + 1 >= len(args):
-            raise ConfigError("--config: give a YAML file")
-        path = Path(args[i + 1])
+    given = [i for i, a in enumerate(args) if a == "--config" or a.startswith("--config=")]
+    if given:
+        i = given[0]
+        if args[i] == "--config":
+            if i + 1 >= len(args):
+                raise ConfigError("--config: give a YAML file")
+            file, rest = args[i + 1], args[:i] + args[i + 2:]
+        else:
+            file, rest = args[i].partition("=")[2], args[:i] + args[i + 1:]
+        path = Path(file)
         if not path.is_file():
             raise ConfigError(f"--config {path}: no such file")
-        tree = yaml.safe_load(path.read_text()) or {}
-        args = tree_to_args(tree) + args[:i] + args[i + 2:]
+        try:
+            tree = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as e:
+            raise ConfigError(f"--config {path}: not valid YAML ({' '.join(str(e).split())})") from None
+        args = tree_to_args(tree) + rest
     with te.on_parse_error(_one_line):
         try:
             return tyro.cli(cls, args=args, prog=prog, description=description,
@@ -127,22 +136,28 @@ def with_options(config: T, options: dict[str, Any], *, what: str) -> T:
     return dataclasses.replace(config, **options) if options else config  # type: ignore[type-var]
 
 
-def check_sections(stage: Any, name: str) -> None:
-    """Refuse a stage config whose backend sections other than the selected one are set away from their defaults.
+def check_sections(stages: Sequence[Any], name: str) -> None:
+    """Refuse a backend section set away from its defaults that no run selects (a forgotten ``--pointer.backend``
+    must not run the default backend silently).
 
-    ``stage`` has a ``backend`` field and one dataclass field per built-in backend, named like it.
+    Args:
+        stages: the stage configs a command runs (one for ``hiwe run``; one per variant for ``hiwe eval``), each
+            with a ``backend`` field and one dataclass field per built-in backend, named like it.
+        name: the stage's flag prefix (``pointer``, ``planner``).
 
     Raises:
-        ConfigError: naming the section and the selected backend.
+        ConfigError: naming the section's first changed option and the selected backend(s).
     """
-    for f in dataclasses.fields(stage):
-        value = getattr(stage, f.name)
-        if f.name == stage.backend or not dataclasses.is_dataclass(value):
-            continue
-        if value != type(value)():
+    selected = {s.backend for s in stages}
+    for stage in stages:
+        for f in dataclasses.fields(stage):
+            value = getattr(stage, f.name)
+            if f.name in selected or not dataclasses.is_dataclass(value) or value == type(value)():
+                continue
             changed = [g.name for g in dataclasses.fields(value) if getattr(value, g.name) != g.default]
+            chosen = " / ".join(repr(b) for b in sorted(selected))
             raise ConfigError(f"--{name}.{f.name}.{changed[0] if changed else ''} is set, but --{name}.backend is "
-                              f"{stage.backend!r}: set --{name}.backend {f.name} to use it")
+                              f"{chosen}: set --{name}.backend {f.name} to use it")
 
 
 def set_path(config: T, dotted: str, value: Any, *, what: str = "override") -> T:

@@ -37,8 +37,9 @@ class Evaluation:
 
     @property
     def info(self) -> dict[str, object]:
-        """What an episode stores of it (:attr:`EpisodeResult.info`): the extras, then ``reason``."""
-        return {**self.extras, "reason": self.reason}
+        """What an episode stores of it (:attr:`EpisodeResult.info`): the extras, then ``reason``, then the named
+        ``predicates``."""
+        return {**self.extras, "reason": self.reason, "predicates": dict(self.predicates)}
 
     @classmethod
     def judge(cls, checks: list[tuple[str, bool, str]], **extras: object) -> Evaluation:

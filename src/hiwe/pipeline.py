@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hiwe.config import check_sections
 from hiwe.env import TaskEnv
 from hiwe.errors import (
     HiWEError,
@@ -50,6 +51,16 @@ class AgentConfig:
         """The agent part alone (a command's configuration extends this class with its own options)."""
         return AgentConfig(pointer=self.pointer, planner=self.planner, hgm=self.hgm, motion=self.motion)
 
+    def check_sections(self) -> None:
+        """Refuse a pointer or planner backend section that is set but not selected
+        (:func:`hiwe.config.check_sections`); the commands that run one agent call it.
+
+        Raises:
+            ConfigError: naming the section's option and the selected backend.
+        """
+        check_sections([self.pointer], "pointer")
+        check_sections([self.planner], "planner")
+
 
 class _Timer:
     def __init__(self) -> None:
@@ -78,15 +89,13 @@ class HiWEAgent:
         self.planner = make_planner_from_config(self.config.planner)
         self.hgm = HGM(self.config.hgm)
         self._pointer_cls = POINTERS.get(self.config.pointer.backend)
-        self._pointer = None
+        self._is_oracle = getattr(self._pointer_cls, "name", "") == "oracle"
+        # A model is loaded once per agent (here, so that a bad option fails before any episode), not per episode.
+        self._pointer = None if self._is_oracle else make_pointer(self.config.pointer)
 
     def _make_pointer(self, env: TaskEnv):
-        cfg = self.config.pointer
-        if getattr(self._pointer_cls, "name", "") == "oracle":
-            # PRIVILEGED: the oracle is told which entities the task considers relevant.
-            return make_pointer(cfg, env.task.relevant_objects)
-        if self._pointer is None:  # a model is loaded once per agent, not per episode
-            self._pointer = make_pointer(cfg)
+        if self._is_oracle:  # PRIVILEGED: the oracle is told which entities the task considers relevant.
+            return make_pointer(self.config.pointer, env.task.relevant_objects)
         return self._pointer
 
     def _point_views(self, pointer, obs: Observation, instruction: str,

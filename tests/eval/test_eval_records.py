@@ -22,6 +22,7 @@ from hiwe.eval.backends import BACKENDS, InlineBackend, make_backend
 from hiwe.eval.records import EpisodeItem, EpisodeRecord
 from hiwe.eval.store import ResultStore, read_records
 from hiwe.eval.worker import error_record
+from hiwe.outcome import EpisodeArtefacts
 
 #: the keys (in order) of every record stored before records became dataclasses
 STORED_KEYS = ["key", "variant", "config_hash", "task", "seed", "episode", "episode_seed", "config", "outcome",
@@ -89,7 +90,8 @@ def test_the_artefact_writer_writes_what_it_is_given(tmp_path):
     assert (tmp_path / "ep" / VIDEO_FILE).stat().st_size > 0
     assert json.loads((tmp_path / "ep" / RESULT_FILE).read_text()) == {"task": "t", "success": False,
                                                                       "artefacts": paths}
-    assert write_episode_artefacts(tmp_path / "none", {}) == {} and not (tmp_path / "none" / RESULT_FILE).exists()
+    assert write_episode_artefacts(tmp_path / "none", EpisodeArtefacts()) == {}
+    assert not (tmp_path / "none" / RESULT_FILE).exists()
 
 
 def test_the_points_picture_comes_from_the_pointed_camera(tmp_path):
@@ -101,8 +103,8 @@ def test_the_points_picture_comes_from_the_pointed_camera(tmp_path):
     pointed = ObjectPoints2D("front", {"block": np.array([[10.0, 20.0], [30.0, 40.0], [50.0, 10.0]])}, "raw")
     obs = Observation(cameras={"front": frame}, instruction="lift the block", gripper_open=True,
                       tcp_position=np.zeros(3), joint_positions=np.zeros(7))
-    for art in ({"observation": obs, "pointed": pointed}, type("Art", (), {"observation": obs, "pointed": pointed})):
-        paths = write_episode_artefacts(tmp_path, art)
-        img = Image.open(paths["points_picture"])
-        assert img.format == "PNG" and np.asarray(img).std() > 0  # the points are drawn on the black image
-    assert write_episode_artefacts(tmp_path / "p", {"observation": obs, "pointed": pointed}, points=False) == {}
+    art = EpisodeArtefacts(observation=obs, pointed=pointed)
+    paths = write_episode_artefacts(tmp_path, art)
+    img = Image.open(paths["points_picture"])
+    assert img.format == "PNG" and np.asarray(img).std() > 0  # the points are drawn on the black image
+    assert write_episode_artefacts(tmp_path / "p", art, points=False) == {}

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from llm_server import API_KEY, error, ok
 
+from hiwe.commands.run import RunConfig
 from hiwe.errors import (
     ConfigError,
     LLMEmptyAnswerError,
@@ -316,7 +317,7 @@ def test_planner_config_reaches_the_backend(chat_server, block_scene, good_plan)
 
 def test_an_option_of_another_backend_is_refused():
     with pytest.raises(ConfigError, match=r"--planner.openai.model is set, but --planner.backend is 'rules'"):
-        PlannerConfig(backend="rules", openai=OpenAIPlannerConfig(model="x"))
+        RunConfig(planner=PlannerConfig(backend="rules", openai=OpenAIPlannerConfig(model="x")))
     assert make_planner_from_config(PlannerConfig()).name == "rules"  # defaults pass silently
     with pytest.raises(ConfigError, match="has no option"):
         make_planner("openai", model="m", base_url="http://127.0.0.1:9/v1", device="cuda")  # an hf option

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from hiwe.commands.run import RunConfig
 from hiwe.env import TaskEnv
 from hiwe.errors import ConfigError, PointParseError
 from hiwe.geometry.lifting import lift_points
@@ -70,8 +71,8 @@ def test_a_camera_that_is_not_observed_is_an_observation_error(env):
 
 def test_model_options_reach_the_backend_and_wrong_ones_are_config_errors(env):
     with pytest.raises(ConfigError, match="--pointer.qwen.model is set"):  # the oracle takes no model
-        PointerConfig(qwen=QwenPointerConfig(model="/nowhere"))
-    res, _ = HiWEAgent(AgentConfig(pointer=PointerConfig(backend="qwen", qwen=QwenPointerConfig(
-        model="/nowhere")))).run_episode(env, 0)
-    assert res.failure.stage == "config" and res.failure.error_type == "ConfigError"  # no checkpoint there
-    assert "/nowhere" in res.failure.message
+        RunConfig(pointer=PointerConfig(qwen=QwenPointerConfig(model="/nowhere")))
+    with pytest.raises(ConfigError, match="/nowhere"):  # no checkpoint there: refused before any episode
+        HiWEAgent(AgentConfig(pointer=PointerConfig(backend="qwen", qwen=QwenPointerConfig(model="/nowhere"))))
+    with pytest.raises(ConfigError, match="needs a model: --pointer.qwen.model"):
+        HiWEAgent(AgentConfig(pointer=PointerConfig(backend="qwen")))

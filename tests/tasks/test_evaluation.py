@@ -23,10 +23,11 @@ def test_an_empty_why_is_left_out_of_the_reason():
     assert ev.reason == "a failed; c failed" and not ev.success
 
 
-def test_info_is_the_extras_then_the_reason_and_a_fresh_dict():
+def test_info_is_the_extras_then_the_reason_and_the_predicates_and_a_fresh_dict():
     ev = Evaluation.judge([("a", False, "no")], lifted_m=0.01, grasped=False)
     info = ev.info
-    assert list(info) == ["lifted_m", "grasped", "reason"] and info["reason"] == "no"
+    assert list(info) == ["lifted_m", "grasped", "reason", "predicates"] and info["reason"] == "no"
+    assert info["predicates"] == {"a": False}
     info["extra"] = 1
     assert "extra" not in ev.info
 

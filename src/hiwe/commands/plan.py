@@ -49,6 +49,7 @@ class PlanCommandConfig(AgentConfig):
     def __post_init__(self) -> None:
         if self.seed < 0:
             raise ConfigError(f"--seed must be >= 0, got {self.seed}")
+        self.check_sections()
 
 
 class _PlanShown(PlanningError):
@@ -61,6 +62,7 @@ class _Capture(Planner):
     def __init__(self, inner: Planner) -> None:
         self.inner = inner
         self.name = inner.name
+        self.reads_image = inner.reads_image  # the agent gives it the same scene as the planner it wraps
         self.scene: SceneDescription | None = None
         self.trace: Any = None
         self.plan_: Plan | None = None

@@ -11,15 +11,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 from hiwe.config import to_dict
 from hiwe.errors import ConfigError
 from hiwe.pipeline import AgentConfig
+from hiwe.sim.world import GraspMode
 
 STAGE_ORDER = ("observe", "point", "lift", "plan", "grasp", "motion_plan", "motion_execute", "evaluate")
-
-GraspMode = Literal["friction", "attach"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +42,7 @@ class RunConfig(AgentConfig):
     def __post_init__(self) -> None:
         if self.seed < 0:
             raise ConfigError(f"--seed must be >= 0, got {self.seed}")
+        self.check_sections()
 
 
 

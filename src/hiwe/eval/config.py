@@ -22,16 +22,20 @@ from __future__ import annotations
 
 import hashlib
 import json
+import typing
 from dataclasses import dataclass
 from typing import Literal
 
 from hiwe.config import to_dict
 from hiwe.errors import ConfigError
 from hiwe.pipeline import AgentConfig
+from hiwe.sim.world import GraspMode
 
 SEED_STRIDE = 10_000
-BACKENDS = ("local", "ray", "inline")
-ARTEFACT_POLICIES = ("none", "failures", "all")
+Backend = Literal["local", "ray", "inline"]
+ArtefactPolicy = Literal["none", "failures", "all"]
+BACKENDS: tuple[str, ...] = typing.get_args(Backend)
+ARTEFACT_POLICIES: tuple[str, ...] = typing.get_args(ArtefactPolicy)
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -79,7 +83,7 @@ class EvalConfig(AgentConfig):
     """row label of this configuration (no preset)"""
     workers: int | None = None
     """parallel workers; unset: the CPU cores here, or the Ray cluster's CPUs"""
-    backend: Literal["local", "ray", "inline"] = "local"
+    backend: Backend = "local"
     """local (worker processes), ray (a Ray cluster), inline (this process, for debugging)"""
     address: str | None = None
     """Ray address as ray.init takes it (auto, host:port, ray://...); unset: start a local Ray"""
@@ -89,13 +93,13 @@ class EvalConfig(AgentConfig):
     """an episode running longer is killed and recorded as a timeout (0 = never)"""
     threads_per_worker: int = 0
     """BLAS / llvmpipe threads per worker (0 = CPU cores // workers)"""
-    artefacts: Literal["none", "failures", "all"] = "failures"
+    artefacts: ArtefactPolicy = "failures"
     """save the points picture (and video) of: none, failures, all"""
     video: bool = False
     """also save an mp4 of the front camera (slower)"""
     retry_errors: bool = False
     """rerun stored episodes whose outcome is an error (exception, crash, timeout)"""
-    grasp_mode: Literal["friction", "attach"] = "friction"
+    grasp_mode: GraspMode = "friction"
     """friction (physical grasps) | attach (RLBench's weld-on-close)"""
     imports: tuple[str, ...] = ()
     """modules every worker imports first (they register third-party backends)"""

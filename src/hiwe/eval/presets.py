@@ -26,7 +26,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hiwe.config import set_path, to_dict
+from hiwe.config import check_sections, set_path, to_dict
 from hiwe.errors import ConfigError
 from hiwe.eval.config import EvalConfig, config_hash
 from hiwe.pipeline import AgentConfig
@@ -179,6 +179,8 @@ def resolve_variants(cfg: EvalConfig) -> list[Variant]:
             variants.append(Variant(name if name is not None else _diff_label(agent), agent, ov, cfg.grasp_mode))
     for v in variants:
         _check_backends(v)
+    check_sections([v.agent.pointer for v in variants], "pointer")  # a section no variant selects is a mistake
+    check_sections([v.agent.planner for v in variants], "planner")
     return variants
 
 

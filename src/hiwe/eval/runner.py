@@ -1,7 +1,7 @@
 """The evaluation runner: the matrix of episodes, resumed from the store, run by local processes or Ray.
 
 >>> from hiwe.eval import EvalConfig, run_eval                     # doctest: +SKIP
->>> run = run_eval(EvalConfig(tasks=("put_block",), seeds=3, episodes=25, workers=2, output="outputs/eval"))
+>>> run = run_eval(EvalConfig(tasks=("put_block",), seeds=3, episodes=25, workers=2, output_dir="outputs/eval"))
 
 Order: episodes are dispatched by task, then variant, seed group and episode, so that each worker keeps building
 on the environment it has. Results never depend on that order nor on the number of workers: each episode is reset

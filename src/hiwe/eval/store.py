@@ -103,7 +103,7 @@ class ResultStore:
         except BlockingIOError:
             self._lock.close()
             raise ConfigError(f"{self.path} is in use by another run (its lock is held); wait for it or choose "
-                              "another --output") from None
+                              "another --output_dir") from None
         self._repair_tail()
         self._f = open(self.path, "a", encoding="utf-8")
         self.records: dict[str, dict] = latest_by_key(read_records(self.path)) if self.path.stat().st_size else {}

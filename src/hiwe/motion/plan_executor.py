@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hiwe.errors import MotionError
+from hiwe.errors import ConfigError, MotionError
 from hiwe.geometry.rotations import gripper_rotation, pose
 from hiwe.motion.collision import CollisionChecker
 from hiwe.motion.executor import actuate_gripper, execute_trajectory
@@ -33,6 +33,11 @@ class MotionConfig:
     """rad/s"""
     rrt_timeout_s: float = 2.0
     """RRTConnect time limit per segment, s"""
+
+    def __post_init__(self) -> None:
+        if not (self.max_joint_speed > 0 and self.rrt_timeout_s > 0):
+            raise ConfigError(f"--motion.max_joint_speed and --motion.rrt_timeout_s must be > 0, got "
+                              f"{self.max_joint_speed} and {self.rrt_timeout_s}")
 
 
 def execute_plan(

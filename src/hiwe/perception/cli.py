@@ -24,11 +24,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from hiwe.config import to_dict
+from hiwe.config import check_sections, to_dict
 from hiwe.errors import ConfigError
 from hiwe.perception.config import PointerConfig
 
-DATASETS = ("generated", "roborefit", "where2place")
 ORACLE_COLUMN = "oracle (PRIVILEGED ceiling)"
 
 
@@ -62,6 +61,9 @@ class PointEvalConfig:
             raise ConfigError(f"--runs and --scenes must be >= 1, got {self.runs} and {self.scenes}")
         if self.limit is not None and self.limit < 0:
             raise ConfigError(f"--limit must be >= 0, got {self.limit}")
+        if self.pointer.cameras:
+            raise ConfigError("point-eval scores the views of one camera: use --pointer.camera, not --pointer.cameras")
+        check_sections([self.pointer], "pointer")
 
 
 def _samples_fn(cfg: PointEvalConfig):
@@ -113,7 +115,8 @@ def point_eval(cfg: PointEvalConfig, *, progress: bool = False) -> dict:
 
     def oracle_for(s):  # PRIVILEGED: told the sample's target entity, points from its ground-truth mask
         if s.target not in oracles:
-            oracles[s.target] = POINTERS.make("oracle", (s.target,), n_points=cfg.pointer.n_points)
+            oracles[s.target] = POINTERS.make("oracle", (s.target,), n_points=cfg.pointer.n_points,
+                                              erode=cfg.pointer.oracle.erode)
         return oracles[s.target]
 
     columns: dict = {}

@@ -2,8 +2,8 @@
 
 ``PointerConfig.backend`` names the pointer (``oracle``, ``qwen``, ``openai`` or a registered third-party name);
 each built-in backend's options live in their own section: ``--pointer.backend qwen --pointer.qwen.model DIR``,
-or in YAML ``pointer: {backend: qwen, qwen: {model: DIR}}``. A section set away from its defaults while another
-backend is selected is a :class:`~hiwe.errors.ConfigError` (a forgotten ``--pointer.backend`` never runs the
+or in YAML ``pointer: {backend: qwen, qwen: {model: DIR}}``. The commands refuse a section set away from its
+defaults that no run selects (:func:`hiwe.config.check_sections`: a forgotten ``--pointer.backend`` never runs the
 oracle silently).
 """
 
@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from hiwe.config import check_sections
 from hiwe.errors import ConfigError
 
 Coords = Literal["norm1000", "qwen2.5", "pixel", "norm1", "percent"]
@@ -24,6 +23,10 @@ class OraclePointerConfig:
 
     erode: int = 2
     """pixels eroded from each mask before spreading the points"""
+
+    def __post_init__(self) -> None:
+        if self.erode < 0:
+            raise ConfigError(f"--pointer.oracle.erode must be >= 0, got {self.erode}")
 
 
 @dataclass(frozen=True)
@@ -87,7 +90,9 @@ class PointerConfig:
     def __post_init__(self) -> None:
         if self.n_points < 1:
             raise ConfigError(f"--pointer.n_points must be >= 1, got {self.n_points}")
-        check_sections(self, "pointer")
+        if self.backend == "oracle" and self.n_points < 3:
+            raise ConfigError(f"--pointer.n_points must be >= 3 for the oracle (PointVLM's minimum), got "
+                              f"{self.n_points}")
 
     def views(self) -> tuple[str, ...]:
         """The cameras pointed on, in order."""

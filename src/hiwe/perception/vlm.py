@@ -103,6 +103,9 @@ class VLMPointer:
             ConfigError: the section names no model, or an option is out of range.
         """
         section = config.backend_config()
+        if section is None:  # a registered subclass outside the package
+            raise ConfigError(f"pointer {config.backend!r} has no section in PointerConfig: give the class its own "
+                              "from_config(config, relevant_objects)")
         if not getattr(section, "model", None):
             raise ConfigError(f"pointer {config.backend!r} needs a model: --pointer.{config.backend}.model")
         options = {f.name: getattr(section, f.name) for f in dataclasses.fields(section)}

@@ -15,8 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from hiwe.config import check_sections
-
 ResponseFormat = Literal["text", "json", "json_object", "json_schema"]
 Ablation = Literal["none", "2d", "one_point", "no_obstacles"]
 
@@ -116,9 +114,6 @@ class PlannerConfig:
     rules: RulesPlannerConfig = field(default_factory=RulesPlannerConfig)
     openai: OpenAIPlannerConfig = field(default_factory=OpenAIPlannerConfig)
     hf: HFPlannerConfig = field(default_factory=HFPlannerConfig)
-
-    def __post_init__(self) -> None:
-        check_sections(self, "planner")
 
     def backend_config(self) -> object | None:
         """The selected backend's own section (None for a backend without one, e.g. a third-party planner)."""

@@ -6,7 +6,7 @@ the answer, the new tokens are decoded without special tokens and parsed like an
 is reasoning). Files are read with ``local_files_only=True``: nothing is downloaded. Needs torch and transformers
 (``pip install 'hiwe[vlm]'``)::
 
-    hiwe run --planner.backend hf --planner.model /models/Qwen3-8B --planner.device cuda
+    hiwe run --planner.backend hf --planner.hf.model /models/Qwen3-8B --planner.hf.device cuda
 
 Greedy decoding unless ``temperature`` > 0 (then sampling, seeded from the episode). ``finish_reason`` is
 ``"length"`` when ``max_tokens`` new tokens were written without an end-of-sequence token. The model is loaded on

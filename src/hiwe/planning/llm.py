@@ -115,9 +115,10 @@ class LLMPlanner(Planner):
     _FORMAT_OF = {"text": "text", "json": "json", "json_object": "json", "json_schema": "json"}
 
     @classmethod
-    def from_config(cls, config: object) -> Planner:
-        """Construct from the backend's own config dataclass."""
-        return cls(config)  # type: ignore[call-arg]
+    def from_config(cls, config: object | None) -> Planner:
+        """Construct from the backend's own config dataclass (None, for a backend without a section: its
+        defaults)."""
+        return cls() if config is None else cls(config)  # type: ignore[call-arg]
 
     def __init__(self, config: LLMPlannerConfig) -> None:
         c = config
@@ -268,7 +269,7 @@ class LLMPlanner(Planner):
             if c.finish_reason == "length":
                 last = LLMTruncatedError(
                     f"{self._who()}: the answer was cut at the token limit (max_tokens={max_tokens}, finish_reason "
-                    f"'length'); raise --planner.max_tokens")
+                    f"'length'); raise --planner.<backend>.max_tokens")
                 attempts.append(Attempt(sent, params, c, _describe_error(last)))
                 max_tokens = min(2 * max_tokens, MAX_TOKENS_GROWTH * self.max_tokens)
                 continue

@@ -4,14 +4,16 @@ Through the official ``openai`` client (``pip install 'hiwe[llm]'``)::
 
     # DeepSeek R1, the paper's planner (reasoning in message.reasoning_content; temperature is ignored there)
     export DEEPSEEK_API_KEY=...
-    hiwe run --planner.backend openai --planner.base_url https://api.deepseek.com --planner.model deepseek-reasoner
+    hiwe run --planner.backend openai --planner.openai.base_url https://api.deepseek.com \\
+        --planner.openai.model deepseek-reasoner
     # the same with DeepSeek's JSON mode (blank answers are asked again)
-    ...  --planner.response_format json_object
+    ...  --planner.openai.response_format json_object
     # vLLM (reasoning in message.reasoning with --reasoning-parser; structured output from the plan schema)
-    hiwe run --planner.backend openai --planner.base_url http://localhost:8000/v1 --planner.model Qwen/Qwen3-8B \\
-        --planner.response_format json_schema
+    hiwe run --planner.backend openai --planner.openai.base_url http://localhost:8000/v1 \\
+        --planner.openai.model Qwen/Qwen3-8B --planner.openai.response_format json_schema
     # Ollama (any API key)
-    hiwe run --planner.backend openai --planner.base_url http://localhost:11434/v1 --planner.model qwen3:8b
+    hiwe run --planner.backend openai --planner.openai.base_url http://localhost:11434/v1 \\
+        --planner.openai.model qwen3:8b
 
 Where the options come from: ``base_url`` = the option, else ``$HIWE_LLM_BASE_URL``, else ``$OPENAI_BASE_URL``;
 ``model`` = the option, else ``$HIWE_LLM_MODEL``. The API key is read from the environment only, never from a config
@@ -176,9 +178,10 @@ class OpenAIPlanner(LLMPlanner):
                 if status in RETRY_STATUSES or status >= 500:
                     last = e
                     continue
-                hint = {401: "; check the API key (its environment variable: see --planner.api_key_env)",
+                hint = {401: "; check the API key (its environment variable: see --planner.openai.api_key_env)",
                         403: "; the key may not be allowed this model",
-                        404: "; check --planner.base_url (often ends in /v1) and --planner.model"}.get(status, "")
+                        404: "; check --planner.openai.base_url (often ends in /v1) and --planner.openai.model",
+                        }.get(status, "")
                 raise LLMEndpointError(f"{where}: HTTP {status}: {self._scrub(_short(e))}{hint}") from None
             except openai.APIConnectionError as e:
                 last = e
@@ -188,11 +191,12 @@ class OpenAIPlanner(LLMPlanner):
             return self._completion(resp, where)
         if isinstance(last, openai.APITimeoutError):
             raise LLMTimeoutError(f"{where}: no answer within {self.timeout_s:g} s in {tries} tr"
-                                  f"{'ies' if tries != 1 else 'y'}; raise --planner.timeout_s or check the server")
+                                  f"{'ies' if tries != 1 else 'y'}; raise --planner.openai.timeout_s or check the "
+                                  "server")
         status = getattr(last, "status_code", None)
         what = f"HTTP {status}: {self._scrub(_short(last))}" if status else f"connection failed: {_short(last)}"
         raise LLMEndpointError(f"{where}: {what} (in each of {tries} tr{'ies' if tries != 1 else 'y'}); "
-                               f"raise --planner.max_retries or check the server")
+                               f"raise --planner.openai.max_retries or check the server")
 
     def _completion(self, resp: Any, where: str) -> Completion:
         choices = getattr(resp, "choices", None) or []

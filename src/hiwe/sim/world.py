@@ -12,7 +12,9 @@ servos. Tasks add their bodies through :meth:`WorldBuilder.add_body` before comp
 
 from __future__ import annotations
 
+import typing
 from dataclasses import dataclass, field
+from typing import Literal
 
 import mujoco
 import numpy as np
@@ -39,7 +41,9 @@ TASK_ROOT = np.array([0.27, 0.0, 0.0])
 HOME_Q = np.array([0.0, 0.1745, 0.0, -0.8727, 0.0, 1.2217, 0.7854])
 ARM_JOINTS = PANDA.arm_joints
 
-GRASP_MODES = ("friction", "attach")
+#: friction: physical grasps; attach: RLBench's weld-on-close.
+GraspMode = Literal["friction", "attach"]
+GRASP_MODES: tuple[str, ...] = typing.get_args(GraspMode)
 #: RLBench's attach box between the fingers, half sizes in the TCP frame (closing axis, width, approach), m.
 ATTACH_HALF = (0.05, 0.01, 0.0225)
 _HAND_BODY = PANDA.hand_body
