@@ -199,3 +199,14 @@ def test_report_writes_markdown_csv_and_pngs_with_the_right_numbers(tmp_path):
     out = tmp_path / "rep2"
     assert main(["report", str(tmp_path / "results.jsonl"), "--output_dir", str(out), "--formats", "md", "csv"]) == 0
     assert (out / "report.md").read_text().count("75.00±25.00") == 1 and not (out / "success_per_task.png").exists()
+
+
+def test_pointer_preset_keeps_each_backends_section_and_unused_sections_are_refused():
+    from hiwe.perception.config import PointerConfig, QwenPointerConfig
+
+    qwen = PointerConfig(qwen=QwenPointerConfig(model="/ckpt/pointvlm"))  # the oracle is the base backend
+    vs = resolve_variants(EvalConfig(preset="pointer-ablation", tasks=("put_block",), pointer=qwen))
+    by = {v.agent.pointer.backend: v.agent.pointer for v in vs}
+    assert by["qwen"].qwen.model == "/ckpt/pointvlm"  # a variant selects it: allowed
+    with pytest.raises(ConfigError, match="--pointer.qwen.model is set"):
+        resolve_variants(EvalConfig(tasks=("put_block",), pointer=qwen))  # no variant selects qwen

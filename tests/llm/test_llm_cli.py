@@ -68,3 +68,10 @@ def test_plan_command_bad_option(capsys):
     assert rc == 2 and "--planner.openai.model is set, but --planner.backend is 'rules'" in capsys.readouterr().err
     rc = main(["plan", "--task", "pick_and_lift", "--planner.model", "x"])  # no such option
     assert rc == 2 and "unrecognized arguments: --planner.model x" in capsys.readouterr().err
+
+
+def test_plan_command_gives_the_planner_the_scene_hiwe_run_gives_it():
+    from hiwe.commands.plan import _Capture
+    from hiwe.planning.rules import RulesPlanner
+
+    assert _Capture(RulesPlanner()).reads_image is True  # rules skills correct points by the camera view
