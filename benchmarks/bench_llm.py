@@ -46,6 +46,7 @@ TASKS = ("pick_and_lift", "put_block", "push_block")
 class Recorder(Planner):
     def __init__(self, inner):
         self.inner, self.name, self.scenes, self.plans = inner, inner.name, [], []
+        self.reads_image = inner.reads_image  # given the same scene (an ImageScene for the rules planner)
 
     def plan(self, scene, *, rng=None):
         self.scenes.append(scene)
