@@ -99,6 +99,7 @@ class Observation:
         gripper_open: True when the gripper is open.
         tcp_position: (3,) current tool-centre-point position, world frame, metres.
         joint_positions: (7,) arm joint angles, radians.
+        finger_width: measured opening between the fingers, metres (None when the robot does not report it).
     """
 
     cameras: dict[str, CameraFrame]
@@ -106,6 +107,7 @@ class Observation:
     gripper_open: bool
     tcp_position: np.ndarray
     joint_positions: np.ndarray
+    finger_width: float | None = None
 
 
 @dataclass(frozen=True)

@@ -224,5 +224,5 @@ class RobotWorld(ABC):
         frames = {c: self.render(c) for c in (cameras or self.cameras)}
         return Observation(
             cameras=frames, instruction=instruction, gripper_open=self.gripper_open,
-            tcp_position=self.tcp_pose()[:3, 3].copy(), joint_positions=self.q,
+            tcp_position=self.tcp_pose()[:3, 3].copy(), joint_positions=self.q, finger_width=self.finger_width(),
         )

@@ -85,6 +85,45 @@ class EntitySpec:
     body_names: list[str] = field(default_factory=list)
 
 
+def add_panda(spec: mujoco.MjSpec) -> None:
+    """Attach robosuite's Panda arm and gripper to ``spec`` at the origin as HiWE composes them: joint position
+    servos, gravity compensation, the ``tcp`` site between the fingertip pads, the wrist camera, collision meshes
+    hidden from the cameras and the finger-pair contact excludes. The world and the robot's own model
+    (:class:`hiwe.world.robot_model.RobotModel`) are both built by it."""
+    robot = mujoco.MjSpec.from_file(str(panda_robot_xml()))
+    gripper = mujoco.MjSpec.from_file(str(panda_gripper_xml()))
+    for act in list(robot.actuators):
+        robot.delete(act)
+    gbody = gripper.body("right_gripper")
+    # TCP: midway between the fingertip pads (pads' centre at z = 0.0524 + 0.056 - 0.015 in the hand frame);
+    # the hand frame's x axis is the finger-closing axis and z the approach axis.
+    gbody.add_site(name="tcp", pos=[0, 0, 0.0934], size=[0.004, 0.004, 0.004], group=3)
+    # Wrist camera: looks along the approach axis (MuJoCo cameras look along their -z), offset from the hand.
+    gbody.add_camera(name="wrist", pos=[0.0, -0.06, 0.03], quat=[0.0, 1.0, 0.0, 0.0], fovy=60.0)
+    mount = robot.body("right_hand").add_site(name="gripper_mount")
+    robot.attach(gripper, site=mount, prefix="gripper/")
+    frame = spec.worldbody.add_frame(pos=[0, 0, 0])
+    spec.attach(robot, frame=frame, prefix="panda/")
+    for b in spec.bodies:
+        if b.name.startswith("panda/"):
+            b.gravcomp = 1.0
+    for g in spec.geoms:
+        # robosuite draws collision meshes (group 0) over the visual ones; hide them from the cameras.
+        if g.name.startswith("panda/") and g.group == 0 and (g.contype or g.conaffinity):
+            g.group = 3
+    for i, jname in enumerate(ARM_JOINTS):
+        spec.joint(jname).damping = 5.0
+        spec.add_actuator(
+            name=f"arm{i + 1}", target=jname, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            gaintype=mujoco.mjtGain.mjGAIN_FIXED, biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+            gainprm=[ARM_KP[i]] + [0] * 9, biasprm=[0, -ARM_KP[i], -ARM_KV[i]] + [0] * 7,
+            forcelimited=True, forcerange=[-_TORQUE[i], _TORQUE[i]],
+        )
+    for a, b in [("leftfinger", "rightfinger"), ("finger_joint1_tip", "finger_joint2_tip"),
+                 ("leftfinger", "finger_joint2_tip"), ("rightfinger", "finger_joint1_tip")]:
+        spec.add_exclude(bodyname1=f"panda/gripper/{a}", bodyname2=f"panda/gripper/{b}")
+
+
 class WorldBuilder:
     """Composes the spec. Tasks call :meth:`add_body` (bodies named ``obj/<entity>/...``) before :meth:`build`."""
 
@@ -118,38 +157,7 @@ class WorldBuilder:
         add_rlbench_cameras(self.spec)
 
     def _add_robot(self) -> None:
-        robot = mujoco.MjSpec.from_file(str(panda_robot_xml()))
-        gripper = mujoco.MjSpec.from_file(str(panda_gripper_xml()))
-        for act in list(robot.actuators):
-            robot.delete(act)
-        gbody = gripper.body("right_gripper")
-        # TCP: midway between the fingertip pads (pads' centre at z = 0.0524 + 0.056 - 0.015 in the hand frame);
-        # the hand frame's x axis is the finger-closing axis and z the approach axis.
-        gbody.add_site(name="tcp", pos=[0, 0, 0.0934], size=[0.004, 0.004, 0.004], group=3)
-        # Wrist camera: looks along the approach axis (MuJoCo cameras look along their -z), offset from the hand.
-        gbody.add_camera(name="wrist", pos=[0.0, -0.06, 0.03], quat=[0.0, 1.0, 0.0, 0.0], fovy=60.0)
-        mount = robot.body("right_hand").add_site(name="gripper_mount")
-        robot.attach(gripper, site=mount, prefix="gripper/")
-        frame = self.spec.worldbody.add_frame(pos=[0, 0, 0])
-        self.spec.attach(robot, frame=frame, prefix="panda/")
-        for b in self.spec.bodies:
-            if b.name.startswith("panda/"):
-                b.gravcomp = 1.0
-        for g in self.spec.geoms:
-            # robosuite draws collision meshes (group 0) over the visual ones; hide them from the cameras.
-            if g.name.startswith("panda/") and g.group == 0 and (g.contype or g.conaffinity):
-                g.group = 3
-        for i, jname in enumerate(ARM_JOINTS):
-            self.spec.joint(jname).damping = 5.0
-            self.spec.add_actuator(
-                name=f"arm{i + 1}", target=jname, trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                gaintype=mujoco.mjtGain.mjGAIN_FIXED, biastype=mujoco.mjtBias.mjBIAS_AFFINE,
-                gainprm=[ARM_KP[i]] + [0] * 9, biasprm=[0, -ARM_KP[i], -ARM_KV[i]] + [0] * 7,
-                forcelimited=True, forcerange=[-_TORQUE[i], _TORQUE[i]],
-            )
-        for a, b in [("leftfinger", "rightfinger"), ("finger_joint1_tip", "finger_joint2_tip"),
-                     ("leftfinger", "finger_joint2_tip"), ("rightfinger", "finger_joint1_tip")]:
-            self.spec.add_exclude(bodyname1=f"panda/gripper/{a}", bodyname2=f"panda/gripper/{b}")
+        add_panda(self.spec)
 
     def add_body(self, entity: str, parent: mujoco.MjsBody | None = None, **kwargs) -> mujoco.MjsBody:
         """Add a body belonging to task entity ``entity`` (segmented and named as that entity).
