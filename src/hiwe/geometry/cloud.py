@@ -7,7 +7,7 @@ A :class:`PointCloud` is a frozen bundle of per-point arrays in the world frame 
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -29,6 +29,8 @@ class PointCloud:
         normals: (N, 3) float64 unit surface normals (oriented towards the observing camera), or None.
         camera_index: (N,) int16 index into ``camera_positions`` of the camera each point was seen from, or None.
         camera_positions: (C, 3) float64 world-frame optical centres of the cameras, metres, or None.
+        pixel: (N, 2) int (u, v) pixel each point was deprojected from in camera ``camera_index`` (a voxel keeps its
+            first point's), or None; provenance, e.g. to look a point up in its image.
 
     The arrays are made read-only.
     """
@@ -38,6 +40,7 @@ class PointCloud:
     normals: np.ndarray | None = None
     camera_index: np.ndarray | None = None
     camera_positions: np.ndarray | None = None
+    pixel: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.points)
@@ -51,7 +54,9 @@ class PointCloud:
             raise ValueError("camera_index and camera_positions go together")
         if self.camera_index is not None and self.camera_index.shape != (n,):
             raise ValueError(f"camera_index must be ({n},), got {self.camera_index.shape}")
-        for a in (self.points, self.colors, self.normals, self.camera_index, self.camera_positions):
+        if self.pixel is not None and (self.pixel.shape != (n, 2) or self.camera_index is None):
+            raise ValueError(f"pixel must be ({n}, 2) and goes with camera_index, got {self.pixel.shape}")
+        for a in (self.points, self.colors, self.normals, self.camera_index, self.camera_positions, self.pixel):
             if a is not None:
                 a.setflags(write=False)
 
@@ -71,12 +76,12 @@ class PointCloud:
             normals=None if self.normals is None else self.normals[index],
             camera_index=None if self.camera_index is None else self.camera_index[index],
             camera_positions=self.camera_positions,
+            pixel=None if self.pixel is None else self.pixel[index],
         )
 
     def with_normals(self, normals: np.ndarray) -> PointCloud:
         """The same cloud with (N, 3) ``normals``."""
-        return PointCloud(self.points, self.colors, np.asarray(normals, dtype=float), self.camera_index,
-                          self.camera_positions)
+        return replace(self, normals=np.asarray(normals, dtype=float))
 
     def center(self) -> np.ndarray:
         """(3,) centre of the points' axis-aligned bounding box, metres (ValueError when empty)."""
@@ -115,6 +120,7 @@ def voxel_downsample(cloud: PointCloud, voxel: float) -> PointCloud:
         normals=normals,
         camera_index=None if cloud.camera_index is None else cloud.camera_index[first],
         camera_positions=cloud.camera_positions,
+        pixel=None if cloud.pixel is None else cloud.pixel[first],
     )
 
 
@@ -140,20 +146,22 @@ def fuse_frames(
         exclude: further entity names to drop (e.g. an object already in the hand).
 
     Returns:
-        The fused cloud, with ``camera_index`` / ``camera_positions`` set (one position per frame, in order).
+        The fused cloud, with ``camera_index`` / ``camera_positions`` set (one position per frame, in order) and
+        ``pixel`` (each point's (u, v) in its frame).
     """
     if stride < 1:
         raise ValueError(f"stride must be >= 1, got {stride}")
     drop = set(exclude) | ({ROBOT_ENTITY} if exclude_robot else set())
-    pts, cols, cam_idx, cam_pos = [], [], [], []
+    pts, cols, cam_idx, cam_pos, pix = [], [], [], [], []
     for i, frame in enumerate(frames):
         p, c, uv = frame_to_points(frame, stride=stride)
         if drop and frame.segmentation is not None:
             ids = [k for k, name in frame.id_to_name.items() if name in drop]
             if ids:
                 keep = ~np.isin(frame.segmentation[uv[:, 1], uv[:, 0]], ids)
-                p, c = p[keep], c[keep]
+                p, c, uv = p[keep], c[keep], uv[keep]
         pts.append(p)
+        pix.append(uv)
         cols.append(c)
         cam_idx.append(np.full(len(p), i, dtype=np.int16))
         cam_pos.append(np.asarray(frame.T_world_camera, dtype=float)[:3, 3])
@@ -164,6 +172,7 @@ def fuse_frames(
         colors=np.concatenate(cols).astype(np.uint8),
         camera_index=np.concatenate(cam_idx),
         camera_positions=np.array(cam_pos, dtype=float).reshape(-1, 3),
+        pixel=np.concatenate(pix).astype(np.int32),
     )
     return voxel_downsample(cloud, voxel)
 
