@@ -6,7 +6,7 @@ A :class:`PointCloud` is a frozen bundle of per-point arrays in the world frame 
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -131,6 +131,7 @@ def fuse_frames(
     voxel: float = 0.004,
     exclude_robot: bool = True,
     exclude: Iterable[str] = (),
+    keep: Mapping[str, np.ndarray] | None = None,
 ) -> PointCloud:
     """Fuse RGB-D frames into one world-frame cloud.
 
@@ -144,6 +145,8 @@ def fuse_frames(
         voxel: voxel edge for downsampling, metres (0 = keep every point).
         exclude_robot: drop robot pixels using the segmentation.
         exclude: further entity names to drop (e.g. an object already in the hand).
+        keep: camera name -> (H, W) bool mask of the pixels to keep (e.g. not the robot's, from
+            :class:`hiwe.world.self_filter.RobotSelfFilter`); a frame without an entry keeps every pixel.
 
     Returns:
         The fused cloud, with ``camera_index`` / ``camera_positions`` set (one position per frame, in order) and
@@ -155,11 +158,14 @@ def fuse_frames(
     pts, cols, cam_idx, cam_pos, pix = [], [], [], [], []
     for i, frame in enumerate(frames):
         p, c, uv = frame_to_points(frame, stride=stride)
+        if keep is not None and frame.name in keep:
+            kept = np.asarray(keep[frame.name], dtype=bool)[uv[:, 1], uv[:, 0]]
+            p, c, uv = p[kept], c[kept], uv[kept]
         if drop and frame.segmentation is not None:
             ids = [k for k, name in frame.id_to_name.items() if name in drop]
             if ids:
-                keep = ~np.isin(frame.segmentation[uv[:, 1], uv[:, 0]], ids)
-                p, c, uv = p[keep], c[keep], uv[keep]
+                kept = ~np.isin(frame.segmentation[uv[:, 1], uv[:, 0]], ids)
+                p, c, uv = p[kept], c[kept], uv[kept]
         pts.append(p)
         pix.append(uv)
         cols.append(c)
