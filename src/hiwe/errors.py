@@ -49,6 +49,22 @@ class ObservationError(HiWEError, stage=Stage.OBSERVE):
     """A camera frame is malformed (wrong size, dtype) or missing."""
 
 
+class MalformedFrameError(ObservationError):
+    """A frame's arrays have the wrong shape or dtype (rgb (H, W, 3) uint8, depth (H, W) float32, K 3x3, T 4x4)."""
+
+
+class InvalidDepthError(ObservationError):
+    """A frame has no usable depth (every pixel NaN, or values that are not positive metres)."""
+
+
+class CalibrationError(ObservationError):
+    """A frame's intrinsics or extrinsics are unusable (non-finite, a non-positive focal length, T not rigid)."""
+
+
+class CameraLostError(ObservationError):
+    """A camera delivered no frame, or no usable camera is left."""
+
+
 class PointingError(HiWEError, stage=Stage.POINT):
     """The pointer returned nothing usable."""
 

@@ -26,7 +26,7 @@ from enum import Enum
 
 import numpy as np
 
-from hiwe.errors import ObservationError
+from hiwe.errors import MalformedFrameError
 from hiwe.stages import Stage as Stage  # re-exported: ``from hiwe.types import Stage`` keeps working
 
 
@@ -60,18 +60,18 @@ class CameraFrame:
 
     def __post_init__(self) -> None:
         if np.ndim(self.depth) != 2:
-            raise ObservationError(f"camera {self.name}: depth must be (H, W), got shape {np.shape(self.depth)}")
+            raise MalformedFrameError(f"camera {self.name}: depth must be (H, W), got shape {np.shape(self.depth)}")
         h, w = self.depth.shape
         if self.rgb.shape != (h, w, 3) or self.rgb.dtype != np.uint8:
-            raise ObservationError(
+            raise MalformedFrameError(
                 f"camera {self.name}: rgb must be ({h}, {w}, 3) uint8, got {self.rgb.shape} {self.rgb.dtype}"
             )
         if self.depth.dtype != np.float32:
-            raise ObservationError(f"camera {self.name}: depth must be float32 metres, got {self.depth.dtype}")
+            raise MalformedFrameError(f"camera {self.name}: depth must be float32 metres, got {self.depth.dtype}")
         if self.K.shape != (3, 3) or self.T_world_camera.shape != (4, 4):
-            raise ObservationError(f"camera {self.name}: K must be 3x3 and T_world_camera 4x4")
+            raise MalformedFrameError(f"camera {self.name}: K must be 3x3 and T_world_camera 4x4")
         if self.segmentation is not None and self.segmentation.shape != (h, w):
-            raise ObservationError(f"camera {self.name}: segmentation must be ({h}, {w})")
+            raise MalformedFrameError(f"camera {self.name}: segmentation must be ({h}, {w})")
         for a in (self.rgb, self.depth, self.K, self.T_world_camera, self.segmentation):
             if a is not None:
                 _readonly(a)
