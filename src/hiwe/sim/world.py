@@ -46,6 +46,11 @@ GraspMode = Literal["friction", "attach"]
 GRASP_MODES: tuple[str, ...] = typing.get_args(GraspMode)
 #: RLBench's attach box between the fingers, half sizes in the TCP frame (closing axis, width, approach), m.
 ATTACH_HALF = (0.05, 0.01, 0.0225)
+#: Attach mode waits for the fingers to stop closing: both finger speeds below ATTACH_STILL_SPEED (m/s) for
+#: ATTACH_STILL_STEPS physics steps, at least ATTACH_MIN_S after the close command (the fingers need a moment to
+#: start moving), at most ATTACH_TIMEOUT_S (s). Stricter than the executor's own wait, so that the weld happens
+#: while the gripper action still runs.
+ATTACH_STILL_SPEED, ATTACH_STILL_STEPS, ATTACH_MIN_S, ATTACH_TIMEOUT_S = 1e-3, 5, 0.04, 1.0
 _HAND_BODY = PANDA.hand_body
 
 #: Arm torque limits per joint, N m, as the real Panda's (the servo gains: :data:`hiwe.sim.robot_world.ARM_KP`).
@@ -57,9 +62,10 @@ class WorldConfig:
     """World options.
 
     Attributes:
-        grasp_mode: ``friction`` (physical grasps only) or ``attach`` (RLBench's "magic" grasp: on close, a
-            graspable object overlapping a 10 x 2 x 4.5 cm box between the fingers is welded to the hand, and
-            released on open; friction still acts).
+        grasp_mode: ``friction`` (physical grasps only) or ``attach`` (RLBench's "magic" grasp: once the fingers
+            have closed on it, i.e. stopped closing after a close command, a graspable object that a finger touches
+            and that overlaps a 10 x 2 x 4.5 cm box between the fingers is welded to the hand, and released on
+            open; friction still acts).
         image_size: square camera resolution, pixels.
         cameras: which cameras to render.
         timestep: physics step, seconds.
@@ -226,6 +232,8 @@ class World(RobotWorld):
         self._attach_eq = {e: model.equality(f"attach/{e}").id for e in self.graspable} if config.grasp_mode == \
             "attach" else {}
         self._attach_geom = model.geom("attach_zone").id if self._attach_eq else -1
+        self._attach_pending, self._attach_steps, self._attach_still = False, 0, 0
+        self._index_fingers()
         self._renderer = OffscreenRenderer(model, config.image_size)
         self.reset_robot()
 
@@ -238,27 +246,61 @@ class World(RobotWorld):
         self.data.eq_active[:] = 0
         self._rest_gripper()
 
+    def _index_fingers(self) -> None:
+        """The finger joints' dof addresses and the geoms of the finger bodies (and the pads under them)."""
+        m = self.model
+        finger_bodies = {int(m.jnt_bodyid[m.joint(j).id]) for j in self.robot.finger_joints}
+        for b in range(m.nbody):  # children come after their parents in MuJoCo's body order
+            if int(m.body_parentid[b]) in finger_bodies:
+                finger_bodies.add(b)
+        self._finger_dof = np.array([m.joint(j).dofadr[0] for j in self.robot.finger_joints])
+        self._finger_geoms = np.flatnonzero(np.isin(m.geom_bodyid, sorted(finger_bodies)))
+
     def _gripper_commanded(self, open_: bool) -> None:
-        """Attach mode: release on open, weld on close."""
+        """Attach mode: release on open; on close, weld once the fingers have closed (see :meth:`_attach_step`)."""
         if self._attach_eq:
             if open_:
                 self._release()
             else:
-                self._try_attach()
+                self._attach_pending, self._attach_steps, self._attach_still = True, 0, 0
 
     def _release(self) -> None:
         for eq in self._attach_eq.values():
             self.data.eq_active[eq] = 0
         self.attached = None
+        self._attach_pending = False
+
+    def _attach_step(self) -> None:
+        """After each physics step while a close is pending: once the fingers have stopped closing (both finger
+        speeds below :data:`ATTACH_STILL_SPEED` for :data:`ATTACH_STILL_STEPS` steps, after
+        :data:`ATTACH_MIN_S`; or :data:`ATTACH_TIMEOUT_S` after the command), weld what they closed on (as
+        RLBench grasps after its gripper's actuation is done) and stop waiting."""
+        self._attach_steps += 1
+        speed = float(np.max(np.abs(self.data.qvel[self._finger_dof])))
+        self._attach_still = self._attach_still + 1 if speed < ATTACH_STILL_SPEED else 0
+        t = self._attach_steps * float(self.model.opt.timestep)
+        if (t >= ATTACH_MIN_S and self._attach_still >= ATTACH_STILL_STEPS) or t >= ATTACH_TIMEOUT_S:
+            self._attach_pending = False
+            self._try_attach()
+
+    def _touches_fingers(self, geoms: np.ndarray) -> bool:
+        """True when a contact joins a finger geom and one of ``geoms``."""
+        d = self.data
+        g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
+        fingers = self._finger_geoms
+        return bool(np.any((np.isin(g1, fingers) & np.isin(g2, geoms)) | (np.isin(g2, fingers) & np.isin(g1, geoms))))
 
     def _try_attach(self) -> None:
-        """Attach mode: weld the first graspable object overlapping the attach box to the hand, as it is now."""
+        """Attach mode: weld to the hand, as it is now, the first graspable object that overlaps the attach box
+        (inside the finger span) and that a finger touches (the fingers closed on it)."""
         m, d = self.model, self.data
         mujoco.mj_forward(m, d)
         fromto = np.zeros(6)
         for ent, eq in self._attach_eq.items():
-            eid = self.entity_ids[ent]
-            for g in np.flatnonzero(self.geom_entity == eid):
+            geoms = np.flatnonzero(self.geom_entity == self.entity_ids[ent])
+            if not self._touches_fingers(geoms):
+                continue
+            for g in geoms:
                 if mujoco.mj_geomDistance(m, d, self._attach_geom, int(g), 0.01, fromto) <= 0.0:
                     b1, b2 = m.eq_obj1id[eq], m.eq_obj2id[eq]
                     R1, p1 = d.xmat[b1].reshape(3, 3), d.xpos[b1]
@@ -273,13 +315,15 @@ class World(RobotWorld):
 
     def step(self, n: int = 1) -> None:
         """Advance physics by ``n`` steps, calling the step hooks after each (when there are any)."""
-        if not self.step_hooks:
+        if not self.step_hooks and not self._attach_pending:
             mujoco.mj_step(self.model, self.data, nstep=n)
             return
         for _ in range(n):
             mujoco.mj_step(self.model, self.data)
             for hook in self.step_hooks:
                 hook(self)
+            if self._attach_pending:
+                self._attach_step()
 
     # --- cameras ------------------------------------------------------------------------------------------
     @property
