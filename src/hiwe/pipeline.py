@@ -23,9 +23,7 @@ from hiwe.errors import (
     failure_from_exception,
     task_check_failure,
 )
-from hiwe.geometry.cloud import fuse_frames
 from hiwe.geometry.image_view import image_scene
-from hiwe.geometry.lifting import lift_scene
 from hiwe.grasping.hgm import HGM, HGMConfig
 from hiwe.grasping.refine import grasp_steps, refine_plan
 from hiwe.motion.plan_executor import MotionConfig
@@ -33,23 +31,30 @@ from hiwe.outcome import EpisodeArtefacts, EpisodeResult
 from hiwe.perception import POINTERS
 from hiwe.perception.config import PointerConfig, make_pointer
 from hiwe.planning.config import PlannerConfig
-from hiwe.types import ObjectPoints2D, Observation, Plan, Stage, Workspace
+from hiwe.sim.sensors import SensorConfig
+from hiwe.types import ObjectPoints2D, Observation, Plan, Stage
+from hiwe.world.config import WorldModelConfig
+from hiwe.world.stage import WorldStage
 
 
 @dataclass(frozen=True)
 class AgentConfig:
     """The whole agent: each stage's own configuration (:mod:`hiwe.perception.config`,
-    :mod:`hiwe.planning.config`, :class:`hiwe.grasping.hgm.HGMConfig`, :class:`hiwe.motion.plan_executor.MotionConfig`).
+    :mod:`hiwe.planning.config`, :class:`hiwe.grasping.hgm.HGMConfig`, :class:`hiwe.motion.plan_executor.MotionConfig`,
+    :mod:`hiwe.world.config`; ``sensors``: simulated sensor faults, :class:`hiwe.sim.sensors.SensorConfig`).
     """
 
     pointer: PointerConfig = field(default_factory=PointerConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     hgm: HGMConfig = field(default_factory=HGMConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
+    world: WorldModelConfig = field(default_factory=WorldModelConfig)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
 
     def agent(self) -> AgentConfig:
         """The agent part alone (a command's configuration extends this class with its own options)."""
-        return AgentConfig(pointer=self.pointer, planner=self.planner, hgm=self.hgm, motion=self.motion)
+        return AgentConfig(pointer=self.pointer, planner=self.planner, hgm=self.hgm, motion=self.motion,
+                           world=self.world, sensors=self.sensors)
 
     def check_sections(self) -> None:
         """Refuse a pointer or planner backend section that is set but not selected
@@ -88,6 +93,7 @@ class HiWEAgent:
         self.config = config or AgentConfig()
         self.planner = make_planner_from_config(self.config.planner)
         self.hgm = HGM(self.config.hgm)
+        self.world_stage = WorldStage(self.config.world, self.config.sensors)
         self._pointer_cls = POINTERS.get(self.config.pointer.backend)
         self._is_oracle = getattr(self._pointer_cls, "name", "") == "oracle"
         # A model is loaded once per agent (here, so that a bad option fails before any episode), not per episode.
@@ -153,8 +159,10 @@ class HiWEAgent:
 
         try:
             with timer(Stage.OBSERVE.value):
-                obs = world.observe(instruction)
+                obs, dropped = self.world_stage.observe(world, instruction, seed)
             art.observation = obs
+            if dropped:
+                art.pointing_failures = {c: f"{type(e).__name__}: {e}" for c, e in dropped.items()}
             if on_frame is not None:
                 on_frame(obs.cameras["front"].rgb if "front" in obs.cameras else world.render_rgb("front"))
             with timer(Stage.POINT.value):
@@ -163,7 +171,8 @@ class HiWEAgent:
             pointed = views[0]  # the first camera's answer: pictures, the colours lifted for HGM, the image view
             art.pointed, art.pointed_views = pointed, views
             with timer(Stage.LIFT.value):
-                scene = lift_scene(obs, views, Workspace(), obstacles=self.config.planner.obstacles)
+                scene, cloud_of, motion_scene = self.world_stage.describe(
+                    world, obs, views, obstacles=self.config.planner.obstacles, seed=seed)
                 if self.planner.reads_image:  # the planner declares that it reads the pointed image
                     scene = image_scene(scene, obs.cameras[pointed.camera], pointed)
             art.scene = scene
@@ -171,10 +180,10 @@ class HiWEAgent:
                 plan = self.planner.plan(scene, rng=rng)
             art.plan = plan
             with timer(Stage.GRASP.value):
-                cloud = fuse_frames(obs.cameras.values()) if grasp_steps(plan) else None
+                cloud = cloud_of() if grasp_steps(plan) else None
                 plan, grasps = refine_plan(plan, scene, cloud, self.hgm, rng)
             art.grasps, art.executed_plan = grasps, plan
-            self._execute(plan, env, rng, timer, frame_cb, frame_every, art)
+            self._execute(plan, env, rng, timer, frame_cb, frame_every, art, motion_scene)
         except HiWEError as e:
             failure = failure_from_exception(e)
         with timer(Stage.EVALUATE.value):
@@ -210,9 +219,9 @@ class HiWEAgent:
 
     # --- motion -------------------------------------------------------------------------------------------
     def _execute(self, plan: Plan, env: TaskEnv, rng, timer: _Timer, frame_cb, frame_every: int,
-                 art: EpisodeArtefacts) -> None:
+                 art: EpisodeArtefacts, scene=None) -> None:
         from hiwe.motion.plan_executor import execute_plan
 
         art.segments = []
         execute_plan(env.world, plan, self.config.motion, rng=rng, timer=timer, on_step=frame_cb,
-                     frame_every=frame_every, segments=art.segments)
+                     frame_every=frame_every, segments=art.segments, scene=scene)

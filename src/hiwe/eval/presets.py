@@ -108,6 +108,18 @@ PRESETS.add("hgm-ablation", Preset(
      ("HGM w/o filter-C", {"hgm.collision_filter": False}), ("HGM w/o filter-N", {"hgm.selection": "random"}),
      ("HGM", {})),
 ))
+#: The sensor-only world and each simulated sensor fault (issue 11's table), beside the PRIVILEGED simulator world.
+SENSOR = {"world.backend": "sensor"}
+PRESETS.add("world", Preset(
+    "world", "world models: the PRIVILEGED simulator world, the sensor-only world, and the sensor world under each "
+    "sensor fault", (),
+    (("simulator world (PRIVILEGED)", {"world.backend": "simulator"}), ("sensor-only world", SENSOR),
+     ("sensor: depth noise k=0.003/m", SENSOR | {"sensors.depth_noise_k": 0.003}),
+     ("sensor: edge dropout 0.5", SENSOR | {"sensors.edge_dropout": 0.5}),
+     ("sensor: dark+specular dropout 0.5", SENSOR | {"sensors.dark_dropout": 0.5, "sensors.specular_dropout": 0.5}),
+     ("sensor: left_shoulder camera lost", SENSOR | {"sensors.drop_camera": "left_shoulder"}),
+     ("sensor: calibration 5 mm / 0.5 deg", SENSOR | {"sensors.extrinsic_mm": 5.0, "sensors.extrinsic_deg": 0.5})),
+))
 PRESETS.add("pointer-ablation", Preset(
     "pointer-ablation", "pointers: one row per registered pointer backend (oracle = PRIVILEGED upper bound)",
     (), _pointer_rows,
@@ -131,6 +143,7 @@ def apply_overrides(base: AgentConfig, overrides: dict, *, what: str = "override
 #: How result tables name the offline defaults, so that no table passes them off as perception or an LLM.
 _PRIVILEGED_POINTERS = {"oracle": "oracle pointer (PRIVILEGED)"}
 _SCRIPTED_PLANNERS = {"rules": "rules planner (scripted)"}
+_WORLDS = {"simulator": "simulator world (PRIVILEGED)", "sensor": "sensor-only world"}
 
 
 def _diff_label(agent: AgentConfig) -> str:
@@ -144,11 +157,11 @@ def _diff_label(agent: AgentConfig) -> str:
         return out
 
     now, default = flat(to_dict(agent)), flat(to_dict(AgentConfig()))
-    named = ("pointer.backend", "planner.backend")
+    named = ("pointer.backend", "planner.backend", "world.backend")
     diffs = [f"{k}={v}" for k, v in now.items() if default.get(k) != v and k not in named]
     p, b = agent.pointer.backend, agent.planner.backend
     head = (f"HiWE: {_PRIVILEGED_POINTERS.get(p, f'{p} pointer')} + "
-            f"{_SCRIPTED_PLANNERS.get(b, f'{b} planner')}")
+            f"{_SCRIPTED_PLANNERS.get(b, f'{b} planner')} + {_WORLDS[agent.world.backend]}")
     return head + (f" [{', '.join(diffs)}]" if diffs else "")
 
 

@@ -12,7 +12,9 @@ import time
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
+from typing import Any, Protocol
 
+import mujoco
 import numpy as np
 
 from hiwe.errors import ConfigError, MotionError
@@ -40,6 +42,35 @@ class MotionConfig:
                               f"{self.max_joint_speed} and {self.rrt_timeout_s}")
 
 
+class MotionScene(Protocol):
+    """What the motions of a plan are checked against, and how the scene's picture follows the gripper."""
+
+    def kinematics(self, world: World) -> mujoco.MjModel:
+        """The model IK and straight-line moves compute the arm's kinematics with (robot joints and TCP site)."""
+
+    def checker(self, world: World, *, linear: bool) -> Any:
+        """A checker (``is_valid``, ``is_segment_valid``, ``is_path_valid``, ``collisions``, ``q_snapshot``,
+        ``world.joint_limits``) for the next motion from the arm's current state; ``linear`` motions (grasp
+        approaches, pushes, presses) may touch the task's objects."""
+
+    def gripper_moved(self, world: World, opened: bool, grasped: str | None) -> None:
+        """The gripper has just opened or closed (``grasped``: the object of the last grasp waypoint, if any)."""
+
+
+class SimulatorScene:
+    """PRIVILEGED: every motion checked against a MuJoCo copy of the true scene
+    (:class:`~hiwe.motion.collision.CollisionChecker`; held objects from true contacts)."""
+
+    def kinematics(self, world: World) -> mujoco.MjModel:
+        return world.model
+
+    def checker(self, world: World, *, linear: bool) -> CollisionChecker:
+        return CollisionChecker(world, ignore_movable=linear)
+
+    def gripper_moved(self, world: World, opened: bool, grasped: str | None) -> None:
+        return None
+
+
 def execute_plan(
     world: World,
     plan: Plan,
@@ -50,6 +81,7 @@ def execute_plan(
     on_step: Callable[[World], None] | None = None,
     frame_every: int = 25,
     segments: list[dict] | None = None,
+    scene: MotionScene | None = None,
 ) -> list[dict]:
     """Run every step of ``plan`` on ``world``.
 
@@ -61,6 +93,9 @@ def execute_plan(
         timer: ``timer(key)`` context manager accumulating wall time under ``motion_plan`` / ``motion_execute``.
         on_step: called every ``frame_every`` physics steps (video frames).
         segments: list to append one record per step to (kept even when a step raises).
+        scene: what each motion is checked against (:class:`MotionScene`); default: the PRIVILEGED MuJoCo copy
+            of the true scene (:class:`~hiwe.motion.collision.CollisionChecker`), the robot's kinematics from the
+            world's model.
 
     Returns:
         The per-step records: planner used, path length, TCP error (m), plan and execution times.
@@ -71,27 +106,35 @@ def execute_plan(
     cfg = config or MotionConfig()
     tm = timer or (lambda _key: nullcontext())
     segments = [] if segments is None else segments
+    scene = scene or SimulatorScene()
+    kin = scene.kinematics(world)
+    grasped: str | None = None  # the object of the last grasp waypoint, until the gripper closes on it
     for k, step in enumerate(plan.steps):
         if isinstance(step, GripperCommand):
+            opening = step == GripperCommand.OPEN
             with tm("motion_execute"):
-                actuate_gripper(world, step == GripperCommand.OPEN, on_step=on_step, frame_every=frame_every)
+                actuate_gripper(world, opening, on_step=on_step, frame_every=frame_every)
             segments.append({"step": k + 1, "gripper": step.value, "width": round(world.finger_width(), 4)})
+            with tm("motion_plan"):
+                scene.gripper_moved(world, opening, grasped)
+            grasped = None
             continue
+        grasped = step.grasp or grasped
         T = world.tcp_pose()
         R = T[:3, :3] if step.approach is None else gripper_rotation(step.approach, step.yaw_deg or 0.0)
         target = pose(R, step.position)
         t_plan = time.perf_counter()
         fallback = ""
         with tm("motion_plan"):
-            checker = CollisionChecker(world, ignore_movable=step.linear)
+            checker = scene.checker(world, linear=step.linear)
             traj = None
             if step.linear:
                 try:
-                    traj = plan_linear_path(world.model, checker, world.q, target, robot=world.robot)
+                    traj = plan_linear_path(kin, checker, world.q, target, robot=world.robot)
                 except MotionError as e:
                     fallback = f"linear move not followable ({e}); joint-space path used"
             if traj is None:
-                q_goal = solve_ik(world.model, target, world.q, rng=rng, allow_flip=True, is_valid=checker.is_valid,
+                q_goal = solve_ik(kin, target, world.q, rng=rng, allow_flip=True, is_valid=checker.is_valid,
                                   robot=world.robot)
                 traj = plan_joint_path(checker, world.q, q_goal, timeout_s=cfg.rrt_timeout_s,
                                        seed=int(rng.integers(2**31)))

@@ -13,6 +13,7 @@ import numpy as np
 from scipy import ndimage
 
 from hiwe.errors import PointingError
+from hiwe.geometry.sampling import farthest_point_order
 from hiwe.perception.parse import format_object_points, parse_object_points
 from hiwe.types import CameraFrame, ObjectPoints2D
 
@@ -38,14 +39,7 @@ def spread_points(mask: np.ndarray, n: int, erode: int = 2) -> np.ndarray:
     if len(uu) == 0:
         return np.zeros((0, 2))
     pix = np.stack([uu, vv], axis=1).astype(float)
-    first = int(np.argmin(np.linalg.norm(pix - pix.mean(axis=0), axis=1)))
-    chosen = [first]
-    dist = np.linalg.norm(pix - pix[first], axis=1)
-    for _ in range(min(n, len(pix)) - 1):
-        nxt = int(np.argmax(dist))
-        chosen.append(nxt)
-        dist = np.minimum(dist, np.linalg.norm(pix - pix[nxt], axis=1))
-    return pix[chosen]
+    return pix[farthest_point_order(pix, n)]
 
 
 class OraclePointer:

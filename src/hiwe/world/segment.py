@@ -92,7 +92,8 @@ class SegmentedScene:
     def obstacle_clusters(self) -> dict[str, PointCloud]:
         """``obstacle_<label>`` -> that cluster's points, largest cluster first."""
         n = int(self.obstacle_labels.max()) + 1 if len(self.obstacle_labels) else 0
-        return {f"obstacle_{k}": self.obstacles.select(self.obstacle_labels == k) for k in range(n)}
+        clusters = {f"obstacle_{k}": self.obstacles.select(self.obstacle_labels == k) for k in range(n)}
+        return {name: c for name, c in clusters.items() if len(c)}  # labels whose points were all reassigned go
 
 
 def color_features(colors: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ import numpy as np
 from scipy import ndimage
 
 from hiwe.geometry.cloud import PointCloud, fuse_frames
+from hiwe.sim.cameras import _RENDERERS
 from hiwe.types import CameraFrame, Observation
 from hiwe.world.robot_model import RobotModel
 
@@ -97,6 +98,7 @@ class RobotSelfFilter:
             r = mujoco.Renderer(self.robot_model.model, height=size[1], width=size[0])
             r.enable_depth_rendering()
             self._renderers[size] = r
+            _RENDERERS.add(self)  # closed at exit like the simulator's renderers (GL contexts)
         return r
 
     def _in_view(self, K: np.ndarray, T_world_camera: np.ndarray, size: tuple[int, int]) -> bool:
@@ -154,6 +156,7 @@ class RobotSelfFilter:
         for r in self._renderers.values():
             r.close()
         self._renderers.clear()
+        _RENDERERS.discard(self)
 
     def __enter__(self) -> RobotSelfFilter:
         return self

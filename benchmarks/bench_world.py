@@ -1,0 +1,126 @@
+"""Issue 11's table: the 14 tasks with the PRIVILEGED simulator world, the sensor-only world and the sensor world
+under each simulated sensor fault, in the paper's Table 1 layout; plus the world model's cost per observation.
+
+    python benchmarks/bench_world.py --seeds 3 --episodes 10 --workers 2 --write BENCHMARKS.md
+    python benchmarks/bench_world.py --variants "sensor-only world" --seeds 3 --episodes 10   # one row
+
+Runs (or resumes) ``hiwe eval --preset world`` with the offline default pointer ``oracle`` (PRIVILEGED ground
+truth) and planner ``rules`` (scripted, non-LLM), then writes the section ``world`` of BENCHMARKS.md: a row per
+variant (mean ± sample std over seed groups), each fault's change per task against the sensor-only row, the
+failure stages, and the world-model build time measured on this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from _report import git_rev, machine, write_section  # noqa: E402
+from hiwe.cli import main as hiwe_main  # noqa: E402
+from hiwe.eval.store import latest_by_key, read_records, results_path  # noqa: E402
+from hiwe.eval.summary import summarize  # noqa: E402
+
+SENSOR_ROW = "sensor-only world"
+
+
+def build_times(n: int = 5) -> tuple[float, float]:
+    """Median world-model build time (s) per observation of 4 x 256^2 frames over ``n`` task scenes, and the
+    median simulator observation time, measured after one warm-up build."""
+    import numpy as np
+
+    from hiwe.env import TaskEnv
+    from hiwe.geometry.lifting import lift_scene
+    from hiwe.perception.config import PointerConfig, make_pointer
+    from hiwe.world.model import SensorWorldModel
+    from hiwe.world.stage import without_segmentation
+
+    wm, builds, observes = SensorWorldModel(), [], []
+    for k, task in enumerate(["put_block", "play_jenga", "put_knife", "sort_mustard", "take_umbrella"][:n]):
+        env = TaskEnv(task)
+        ins = env.reset(k)
+        t = time.perf_counter()
+        obs = env.world.observe(ins)
+        observes.append(time.perf_counter() - t)
+        scene = lift_scene(obs, [make_pointer(PointerConfig(), env.task.relevant_objects).point(obs.cameras["front"],
+                                                                                              ins)])
+        seeds = {o.name: o.points for o in scene.objects}
+        sensed = without_segmentation(obs)
+        wm.build(sensed, seeds, np.random.default_rng(0))  # warm-up (GL context, renderer)
+        t = time.perf_counter()
+        wm.build(sensed, seeds, np.random.default_rng(0))
+        builds.append(time.perf_counter() - t)
+        env.close()
+    wm.close()
+    return statistics.median(builds), statistics.median(observes)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--variants", nargs="*", help="rows of the preset to run (default: all)")
+    ap.add_argument("--output", default="outputs/world")
+    ap.add_argument("--write", help="BENCHMARKS.md to update (section 'world')")
+    a = ap.parse_args()
+    t0 = time.perf_counter()
+    cmd = ["eval", "--preset", "world", "--seeds", str(a.seeds), "--episodes", str(a.episodes), "--workers",
+           str(a.workers), "--output_dir", a.output, "--artefacts", "none"]
+    if a.variants:
+        cmd += ["--variants", *a.variants]
+    rc = hiwe_main(cmd)
+    if rc not in (0, 1):
+        return rc
+    wall = time.perf_counter() - t0
+    s = summarize(list(latest_by_key(read_records(results_path(a.output))).values()))
+    tasks = sorted(s.tasks)
+    by_label = {label: h for h, label in s.variants}
+    lines = [
+        "## The world model: simulator (PRIVILEGED) vs sensor-only, and sensor faults (`benchmarks/bench_world.py`)",
+        "",
+        f"Command: `python benchmarks/bench_world.py --seeds {a.seeds} --episodes {a.episodes} --workers {a.workers}"
+        + (f" --variants {' '.join(repr(v) for v in a.variants)}" if a.variants else "")
+        + f" --write BENCHMARKS.md` (runs `hiwe eval --preset world`; commit {git_rev()}). Machine: {machine()}.",
+        "Pointer `oracle` (PRIVILEGED ground-truth masks) and planner `rules` (scripted) in every row; the rows differ "
+        "only in where obstacles, the robot-free cloud and the collision world come from (`--world.backend`) and in "
+        "the simulated sensor faults (`--sensors.*`). Success %, mean ± sample std over seed groups; friction grasps.",
+        "",
+        "| world | " + " | ".join(tasks) + " | task average | episodes |",
+        "|---" * (len(tasks) + 3) + "|",
+    ]
+    for h, label in s.variants:
+        cells = [s.cells[(h, t)].text() if (h, t) in s.cells else "-" for t in tasks]
+        n = sum(s.cells[(h, t)].n_episodes for t in tasks if (h, t) in s.cells)
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {s.average[h].text()} | {n} |")
+    if SENSOR_ROW in by_label:
+        ref = by_label[SENSOR_ROW]
+        lines += ["", "Change against the sensor-only row, percentage points per task:", "",
+                  "| fault | " + " | ".join(tasks) + " |", "|---" * (len(tasks) + 1) + "|"]
+        for h, label in s.variants:
+            if label.startswith("sensor: "):
+                d = [f"{s.cells[(h, t)].mean - s.cells[(ref, t)].mean:+.1f}" if (h, t) in s.cells and (ref, t)
+                     in s.cells else "-" for t in tasks]
+                lines.append(f"| {label[len('sensor: '):]} | " + " | ".join(d) + " |")
+    lines += ["", "Failures by stage (episodes, all tasks):", "", "| world | " + " | ".join(s.categories()) + " |",
+              "|---" * (len(s.categories()) + 1) + "|"]
+    for h, label in s.variants:
+        tot = {k: sum(s.failures.get((h, t), {}).get(k, 0) for t in tasks) for k in s.categories()}
+        lines.append(f"| {label} | " + " | ".join(str(tot[k]) for k in s.categories()) + " |")
+    build, observe = build_times()
+    lines += ["", f"World-model build per observation (4 x 256^2 frames: self-filter render, fusion, plane fit, "
+              f"segmentation; median of 5 task scenes after a warm-up): {build:.3f} s (goal <= 0.3 s); the simulator's "
+              f"observation itself: {observe:.3f} s.", f"Wall time of the runs: {wall / 60:.1f} min."]
+    body = "\n".join(lines)
+    print(body)
+    if a.write:
+        write_section(a.write, "world", body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

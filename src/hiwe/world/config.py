@@ -1,0 +1,44 @@
+"""The world-model stage's configuration: where the agent's picture of the scene comes from.
+
+``sensor`` builds it from what a real robot has: the cameras' RGB-D frames and calibration, the arm's
+measured joint state and the robot's own model (:mod:`hiwe.world.model`). ``simulator`` is PRIVILEGED: obstacles
+and robot removal from the renderer's instance segmentation and motion checked against a copy of the true MuJoCo
+scene, kept as a ceiling and for debugging; it is still the default, until the sensor world reaches its success goal
+(BENCHMARKS.md, section world).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from hiwe.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class WorldModelConfig:
+    """Where obstacles, the robot-free cloud and the collision world come from, and their resolution."""
+
+    backend: Literal["sensor", "simulator"] = "simulator"
+    """sensor: RGB-D + calibration + joint state + the robot's own model; simulator: PRIVILEGED segmentation and
+    the true MuJoCo scene (still the default: the sensor world is below its success goal, see BENCHMARKS.md)"""
+    voxel: float = 0.01
+    """occupancy voxel edge of the collision world, m"""
+    margin: float = -0.008
+    """extra clearance kept from perceived occupied space, m; negative: tolerated penetration. The checker already
+    keeps half a voxel plus its 4 mm surface step from occupied voxel centres, so -0.008 with 1 cm voxels leaves
+    about 1 mm (contact moves touch their objects; measured on 4 contact-heavy tasks: 11/12 vs 5/12 at 0)"""
+    obstacle_points: int = 12
+    """points per perceived obstacle cluster given to the planner"""
+    reobserve: bool = True
+    """observe again after each gripper command (the arm has changed the scene) before planning the next motion"""
+
+    def __post_init__(self) -> None:
+        if not self.voxel > 0 or self.obstacle_points < 0:
+            raise ConfigError(f"--world.voxel must be > 0 and --world.obstacle_points >= 0 (got "
+                              f"{self.voxel}, {self.obstacle_points})")
+
+    @property
+    def privileged(self) -> bool:
+        """True for the simulator's ground-truth world model."""
+        return self.backend == "simulator"
