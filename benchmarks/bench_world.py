@@ -67,15 +67,17 @@ def main() -> int:
     ap.add_argument("--variants", nargs="*", help="rows of the preset to run (default: all)")
     ap.add_argument("--output", default="outputs/world")
     ap.add_argument("--write", help="BENCHMARKS.md to update (section 'world')")
+    ap.add_argument("--report-only", action="store_true", help="summarise OUTPUT without running episodes")
     a = ap.parse_args()
     t0 = time.perf_counter()
     cmd = ["eval", "--preset", "world", "--seeds", str(a.seeds), "--episodes", str(a.episodes), "--workers",
            str(a.workers), "--output_dir", a.output, "--artefacts", "none"]
     if a.variants:
         cmd += ["--variants", *a.variants]
-    rc = hiwe_main(cmd)
-    if rc not in (0, 1):
-        return rc
+    if not a.report_only:
+        rc = hiwe_main(cmd)
+        if rc not in (0, 1):
+            return rc
     wall = time.perf_counter() - t0
     s = summarize(list(latest_by_key(read_records(results_path(a.output))).values()))
     tasks = sorted(s.tasks)
@@ -114,7 +116,9 @@ def main() -> int:
     build, observe = build_times()
     lines += ["", f"World-model build per observation (4 x 256^2 frames: self-filter render, fusion, plane fit, "
               f"segmentation; median of 5 task scenes after a warm-up): {build:.3f} s (goal <= 0.3 s); the simulator's "
-              f"observation itself: {observe:.3f} s.", f"Wall time of the runs: {wall / 60:.1f} min."]
+              f"observation itself: {observe:.3f} s."]
+    if not a.report_only:
+        lines.append(f"Wall time of the runs: {wall / 60:.1f} min.")
     body = "\n".join(lines)
     print(body)
     if a.write:
