@@ -14,11 +14,17 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import mujoco
+import numpy as np
+from scipy.spatial import cKDTree
 
 from hiwe.world.checker import AttachedObject, PerceivedChecker
 from hiwe.world.model import PerceivedWorld
 from hiwe.world.occupancy import OccupancyGrid
 from hiwe.world.robot_model import RobotModel
+
+#: obstacle points this close to a pointed object join its label in the collision world (what it rests on or is part
+#: of), so that the gripper's contact moves may touch them; metres. The planner's obstacles are not changed.
+ASSEMBLY = 0.025
 
 
 class PerceivedScene:
@@ -43,6 +49,10 @@ class PerceivedScene:
     def _use(self, perceived: PerceivedWorld) -> None:
         self.perceived = perceived
         objects = {n: c.points for n, c in perceived.scene.objects.items() if len(c)}
+        obstacles = perceived.scene.obstacles.points
+        if len(obstacles) and objects:  # what an object rests on or is part of (a lamp's base under its button)
+            near = {n: cKDTree(p).query(obstacles)[0] < ASSEMBLY for n, p in objects.items()}
+            objects = {n: np.concatenate([p, obstacles[near[n]]]) for n, p in objects.items()}
         self.grid = OccupancyGrid(perceived.cloud.points, perceived.plane, objects=objects, voxel=self.voxel)
 
     def kinematics(self, world: object) -> mujoco.MjModel:
