@@ -143,18 +143,14 @@ class PerceivedChecker:
 
     def _hand_pose(self, q: np.ndarray) -> np.ndarray:
         self._pose(q)
-        b = self.robot.hand_body
-        T = np.eye(4)
-        T[:3, :3] = self.data.xmat[b].reshape(3, 3)
-        T[:3, 3] = self.data.xpos[b]
-        return T
+        return self.robot.hand_pose(self.data)
 
     def attached_points(self, q: np.ndarray) -> np.ndarray:
         """(M, 3) world positions of the carried object's points at configuration ``q`` (empty when none)."""
         if self.attached is None:
             return np.zeros((0, 3))
-        T = self._hand_pose(q)
-        return self.attached.points @ T[:3, :3].T + T[:3, 3]
+        self._pose(q)
+        return self.robot.carried_points(self.attached.points, self.data)
 
     def _setup(self, attached: AttachedObject | None) -> None:
         """Fields, thresholds and the allowances of the snapshot's contacts."""

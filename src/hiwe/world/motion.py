@@ -74,8 +74,8 @@ class PerceivedScene:
             return
         moved = {}
         if self.attached is not None:  # where the carried object is now: its hand-frame points at the arm's q
-            snap = PerceivedChecker(self.grid, self.robot, world.q, world.finger_width(), attached=self.attached)
-            moved[self.attached.label] = snap.attached_points(world.q)
+            self.robot.set_state(world.q, world.finger_width())
+            moved[self.attached.label] = self.robot.carried_points(self.attached.points)
         self.attached = None
         if self.reobserve is not None:
             self._use(self.reobserve(self.perceived, moved))

@@ -53,9 +53,16 @@ class RobotModel:
             self.data.qpos[self.finger_qpos] = [w, -w]
         mujoco.mj_kinematics(self.model, self.data)
 
-    def hand_pose(self) -> np.ndarray:
-        """(4, 4) pose of the hand body in the world frame (robot base frame), after :meth:`set_state`."""
+    def hand_pose(self, data: mujoco.MjData | None = None) -> np.ndarray:
+        """(4, 4) pose of the hand body in the world frame (robot base frame) in ``data`` (default: this model's
+        own, after :meth:`set_state`; a checker passes its private copy)."""
+        d = self.data if data is None else data
         T = np.eye(4)
-        T[:3, :3] = self.data.xmat[self.hand_body].reshape(3, 3)
-        T[:3, 3] = self.data.xpos[self.hand_body]
+        T[:3, :3] = d.xmat[self.hand_body].reshape(3, 3)
+        T[:3, 3] = d.xpos[self.hand_body]
         return T
+
+    def carried_points(self, local: np.ndarray, data: mujoco.MjData | None = None) -> np.ndarray:
+        """(M, 3) world positions of points ``local`` (M, 3) held in the hand frame, at the pose in ``data``."""
+        T = self.hand_pose(data)
+        return local @ T[:3, :3].T + T[:3, 3]
