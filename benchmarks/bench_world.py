@@ -59,6 +59,37 @@ def build_times(n: int = 5) -> tuple[float, float]:
     return statistics.median(builds), statistics.median(observes)
 
 
+def check_rates(n: int = 2000, seed: int = 0) -> tuple[float, float, int]:
+    """Collision checks per second (``is_valid`` of one arm configuration) against the perceived world of a Put_block
+    scene and against the PRIVILEGED MuJoCo copy of the same scene, on the same ``n`` random configurations within
+    the joint limits (single thread, after a warm-up); and how many of them the two checkers agree on."""
+    import numpy as np
+
+    from hiwe.env import TaskEnv
+    from hiwe.motion.plan_executor import SimulatorScene
+    from hiwe.outcome import EpisodeArtefacts
+    from hiwe.pipeline import HiWEAgent
+
+    env = TaskEnv("put_block")
+    agent = HiWEAgent()
+    ins = env.reset(seed)
+    obs, _ = agent.world_stage.observe(env.world, ins, seed)
+    views = agent._point_views(agent._make_pointer(env), obs, ins, EpisodeArtefacts())
+    _, _, motion = agent.world_stage.describe(env.world, obs, views, obstacles=True, seed=seed)
+    m = env.world.model
+    lo, hi = (np.array([m.jnt_range[m.actuator_trnid[a, 0]][i] for a in env.world.arm_act]) for i in (0, 1))
+    qs = np.random.default_rng(seed).uniform(lo, hi, size=(n, 7))
+    rates, verdicts = [], []
+    for checker in (motion.checker(env.world, linear=False), SimulatorScene().checker(env.world, linear=False)):
+        for q in qs[:50]:
+            checker.is_valid(q)
+        t = time.perf_counter()
+        verdicts.append([checker.is_valid(q) for q in qs])
+        rates.append(n / (time.perf_counter() - t))
+    env.close()
+    return rates[0], rates[1], int(sum(a == b for a, b in zip(*verdicts)))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=3)
@@ -117,6 +148,21 @@ def main() -> int:
     lines += ["", f"World-model build per observation (4 x 256^2 frames: self-filter render, fusion, plane fit, "
               f"segmentation; median of 5 task scenes after a warm-up): {build:.3f} s (goal <= 0.3 s); the simulator's "
               f"observation itself: {observe:.3f} s."]
+    perceived, mujoco_rate, agree = check_rates()
+    lines += [f"Collision checks per second (one arm configuration, in one process; 2,000 random configurations "
+              f"within the joint limits in a Put_block scene): perceived world {perceived:,.0f}/s, PRIVILEGED MuJoCo "
+              f"copy of the true scene {mujoco_rate:,.0f}/s (ratio {perceived / mujoco_rate:.2f}, one run); "
+              f"the two agree on {agree} of 2,000 configurations."]
+    records = list(latest_by_key(read_records(results_path(a.output))).values())
+    walls = {}
+    for r in records:
+        walls.setdefault(r["config_hash"], []).append(float(r["wall_s"]))
+    lines += ["", "Episode wall time (s; median, 90th percentile) per row, 2 workers sharing 2 cores:", "",
+              "| world | median | p90 |", "|---|---|---|"]
+    for h, label in s.variants:
+        w = sorted(walls.get(h, []))
+        if w:
+            lines.append(f"| {label} | {statistics.median(w):.2f} | {w[int(0.9 * (len(w) - 1))]:.2f} |")
     if not a.report_only:
         lines.append(f"Wall time of the runs: {wall / 60:.1f} min.")
     body = "\n".join(lines)

@@ -136,9 +136,9 @@ def put_scene(scenes, instruction, obstacles=None, block_xy=(0.45, -0.10), targe
 
 
 @pytest.mark.parametrize("instruction", PUT_BLOCK)
-def test_put_block_is_a_pick_and_place(planner, scenes, instruction):
+def test_put_block_is_a_pick_and_place(scenes, instruction):
     sc = put_scene(scenes, instruction)
-    plan = planner.plan(sc)
+    plan = make_planner("rules", put_skill="pick_and_place").plan(sc)
     assert kinds(plan) == ["open", "move", "grasp", "close", "move", "move", "move", "open", "move"]
     pre, grasp, lift, above, place, retreat = plan.waypoints
     block, target = sc.object("block"), sc.object("target")
@@ -156,7 +156,18 @@ def test_put_block_is_a_pick_and_place(planner, scenes, instruction):
     assert above.approach is None and above.yaw_deg is None
 
 
-def test_put_block_carries_over_obstacles(planner, scenes):
+@pytest.mark.parametrize("instruction",
+                         PUT_BLOCK + ["put the block on the target", "place the red cube onto the target"])
+def test_put_skill_auto_pushes_when_the_instruction_says_push_or_slide(planner, scenes, instruction):
+    plan = planner.plan(put_scene(scenes, instruction))
+    pushing = instruction in PUT_BLOCK  # every Put_block / Push_block instruction says slide or push
+    assert parse_instruction(instruction).pushing is pushing
+    assert kinds(plan)[0] == ("close" if pushing else "open")
+    assert ("grasp" in kinds(plan)) is not pushing and ("; push" in plan.raw_text) is pushing
+
+
+def test_put_block_carries_over_obstacles(scenes):
+    planner = make_planner("rules", put_skill="pick_and_place")
     wall = np.array([[0.45 + dx, 0.02, z] for dx in np.linspace(-0.1, 0.1, 9) for z in np.linspace(0.0, 0.30, 7)])
     sc = put_scene(scenes, PUT_BLOCK[0], obstacles=wall)
     plan = planner.plan(sc)
@@ -184,7 +195,12 @@ def test_put_block_push_skill(scenes):
     # the push starts behind the block and stops so that the block (about half a block ahead) ends on the centre
     assert np.linalg.norm(down.position[:2] - target.center[:2]) > np.linalg.norm(block.center[:2] - target.center[:2])
     assert 0.02 < np.linalg.norm(end.position[:2] - target.center[:2]) < 0.06
-    assert abs(closing_direction(down)[:2] @ (push / np.linalg.norm(push))) < 1e-6  # fingers side by side
+    u = np.r_[push / np.linalg.norm(push), 0.0]
+    assert abs(closing_direction(above) @ u) < 1e-3  # fingers side by side
+    # the fingers lean push_tilt_deg (45) into the push: the approach axis tilts from straight down towards it
+    approach = gripper_rotation(above.approach, above.yaw_deg)[:, 2]
+    assert np.degrees(np.arccos(-approach[2])) == pytest.approx(45.0, abs=0.5) and approach @ u > 0.7
+    assert down.approach is None and end.approach is None  # the orientation is kept through the push
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -215,7 +231,8 @@ def test_ambiguous_object_raises(planner, scenes):
 
 def test_colour_in_the_instruction_matches_an_uncoloured_scene_name(scenes):
     assert parse_instruction("slide the block towards the green target").target.colour == "green"
-    plan = make_planner("rules").plan(put_scene(scenes, "slide the block towards the green target"))
+    plan = make_planner("rules", put_skill="pick_and_place").plan(
+        put_scene(scenes, "slide the block towards the green target"))
     assert plan.waypoints[1].grasp == "block"
 
 

@@ -39,10 +39,12 @@ class RulesPlannerConfig:
     """clearance kept from obstacle points, m"""
     corridor: float = 0.08
     """half-width of the corridor checked for obstacles along a carry, m"""
-    put_skill: Literal["pick_and_place", "push"] = "pick_and_place"
-    """how 'put X on Y' is solved"""
+    put_skill: Literal["auto", "pick_and_place", "push"] = "auto"
+    """how 'put X on Y' is solved: auto pushes when the instruction says push / slide, else picks and places"""
     push_standoff: float = 0.05
     """distance behind the object where a push starts, m"""
+    push_tilt_deg: float = 45.0
+    """how far the fingers lean into a push from vertical, degrees (the hand trails behind the fingertips)"""
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,8 @@ COLOURS = frozenset(
 NOUNS = {"block": "block", "cube": "block", "brick": "block", "cup": "cup", "mug": "cup", "target": "target"}
 
 PUT_VERBS = frozenset("slide push put place cover move set drop bring shove".split())
+#: words that ask for a non-prehensile move (the object is pushed along the table, not carried)
+PUSH_VERBS = frozenset("slide sliding push pushing shove shoving nudge".split())
 PICK_VERBS = frozenset("pick grasp lift grab raise take hold".split())
 
 _SKILLS_HELP = (
@@ -50,11 +52,13 @@ class Intent:
         skill: ``"pick_and_lift"`` or ``"put"``.
         obj: the object to move.
         target: where to put it (``put`` only), else None.
+        pushing: the instruction asks to push or slide it (a word of :data:`PUSH_VERBS`).
     """
 
     skill: str
     obj: Mention
     target: Mention | None
+    pushing: bool = False
 
 
 def mentions(words: list[str]) -> list[Mention]:
@@ -84,7 +88,7 @@ def parse_instruction(instruction: str) -> Intent:
     put_verbs = sorted(set(words) & PUT_VERBS)
     pick_verbs = sorted(set(words) & PICK_VERBS)
     if movable is not None and target is not None and put_verbs:
-        return Intent("put", movable, target)
+        return Intent("put", movable, target, pushing=bool(set(words) & PUSH_VERBS))
     if movable is not None and pick_verbs:
         return Intent("pick_and_lift", movable, None)
     raise PlanningError(

@@ -10,11 +10,15 @@ Skills (the instruction picks one; see :func:`hiwe.planning.instruction.parse_in
 - **pick-and-lift** ("pick up the red block and lift it up to the target", "grasp the red block to the target",
   "lift the red block up to the target", "pick up the red cup"): open, go 0.10 m above the object's top, descend
   (linear) to the grasp point with ``grasp=``, close, lift straight up to z = 0.15 m.
-- **put** ("slide the block to target", "push the block until it is sitting on top of the target", ...; all
-  Put_block / Push_block instructions): by default pick and place (``put_skill="pick_and_place"``): grasp as
-  above, lift, carry above the target's centre (high enough to clear obstacle points on the way), lower until the
-  block's bottom is 0.01 m above the target's top surface, open, retreat 0.10 m up. ``put_skill="push"`` pushes
-  the block across the table with closed fingers instead (for a block that cannot be grasped).
+- **put** ("slide the block to target", "push the block until it is sitting on top of the target", "put the red
+  block on the target", ...): with ``put_skill="auto"`` (the default) an instruction that says push or slide
+  (:data:`hiwe.planning.instruction.PUSH_VERBS`; every Put_block / Push_block instruction does) is pushed, any
+  other is picked and placed; ``"push"`` / ``"pick_and_place"`` force one.
+  *Push*: closed fingers side by side, leaning ``push_tilt_deg`` (45) into the push so that the hand trails behind
+  the fingertips (a vertical hand blocks its wrist on pushes near the robot), lowered ``push_standoff`` behind the
+  block's back face at half its height, then one straight line until the block's centre is over the target's.
+  *Pick and place*: grasp as below, lift, carry above the target's centre (high enough to clear obstacle points on
+  the way), lower until the block's bottom is 0.01 m above the target's top surface, open, retreat 0.10 m up.
 
 Geometry (world frame = robot base frame, metres; z up, table top z = 0):
 
@@ -119,8 +123,9 @@ class RulesPlanner(Planner):
             ``min_grasp_z``; ``place_clearance`` between the carried block's bottom and the target's top when
             opening; ``retreat_height`` after placing or pushing; ``obstacle_clearance`` between a carried
             object's bottom and the obstacle points under its path; ``corridor``, the half-width of the strip
-            around the carry path in which obstacle points count; ``put_skill`` (``pick_and_place`` or ``push``);
-            ``push_standoff`` between the fingers and the block's back face before a push.
+            around the carry path in which obstacle points count; ``put_skill`` (``auto``, ``pick_and_place`` or
+            ``push``); ``push_standoff`` between the fingers and the block's back face before a push; ``push_tilt_deg``
+            how far the fingers lean into a push.
         **options: fields of the config to change (``RulesPlanner(put_skill="push")``).
     """
 
@@ -135,8 +140,9 @@ class RulesPlanner(Planner):
 
     def __init__(self, config: RulesPlannerConfig | None = None, **options: Any) -> None:
         config = with_options(config or RulesPlannerConfig(), options, what="rules planner")
-        if config.put_skill not in ("pick_and_place", "push"):
-            raise ConfigError(f"rules planner: put_skill must be 'pick_and_place' or 'push', got {config.put_skill!r}")
+        if config.put_skill not in ("auto", "pick_and_place", "push"):
+            raise ConfigError(f"rules planner: put_skill must be 'auto', 'pick_and_place' or 'push', got "
+                              f"{config.put_skill!r}")
         values = {f.name: getattr(config, f.name) for f in dataclasses.fields(config) if f.name != "put_skill"}
         bad = {k: v for k, v in values.items() if not (np.isfinite(v) and v >= 0)}
         if bad:
@@ -180,8 +186,9 @@ class RulesPlanner(Planner):
         assert intent.target is not None
         target = resolve_object(intent.target, scene)
         self._check_inside(target, scene)
-        head[0] += f"; target {target.name!r}; {self.put_skill}"
-        body = self._push(obj, target) if self.put_skill == "push" else self._pick_and_place(obj, target, scene)
+        skill = self.put_skill if self.put_skill != "auto" else "push" if intent.pushing else "pick_and_place"
+        head[0] += f"; target {target.name!r}; {skill}"
+        body = self._push(obj, target) if skill == "push" else self._pick_and_place(obj, target, scene)
         return "\n".join(head + body) + "\n"
 
     # -- geometry ------------------------------------------------------------------------------------------------
@@ -283,13 +290,21 @@ class RulesPlanner(Planner):
         back = float(-proj.min())  # centre to the back face, along the push
         top = float(pts[:, 2].max())
         z = max(top / 2, self.min_grasp_z)
-        yaw = top_down_yaw_closing(np.array([-u[1], u[0]]))  # fingers side by side, facing the push
         start = bxy - u * (back + self.push_standoff)
         end = txy - u * (back + 0.01)  # the fingers' front (~1 cm ahead of the TCP) leaves the block centred
+        closing = np.array([-u[1], u[0], 0.0])  # fingers side by side, facing the push
+        tilt = np.deg2rad(self.push_tilt_deg)  # fingers lean into the push: the hand trails behind the fingertips
+        approach = np.array([u[0] * np.sin(tilt), u[1] * np.sin(tilt), -np.cos(tilt)])
+
+        def line(xy: np.ndarray, zz: float, note: str, orient: bool = False, linear: bool = True) -> str:
+            return move_line((xy[0], xy[1], zz), approach=approach if orient else None,
+                             closing=closing if orient else None, linear=linear, note=note, decimals=3)
+
         return [
             "close",
-            _move(start, top + self.pregrasp_height / 2, yaw=yaw, note="above the start of the push, behind the block"),
-            _move(start, z, yaw=yaw, linear=True, note="down behind the block, at half its height"),
-            _move(end, z, linear=True, note="push the block onto the target's centre"),
-            _move(end, top + self.retreat_height, linear=True, note="retreat upwards"),
+            line(start, top + self.pregrasp_height / 2, "above the start of the push, behind the block", orient=True,
+                 linear=False),
+            line(start, z, "down behind the block, at half its height"),
+            line(end, z, "push the block onto the target's centre"),
+            line(end, top + self.retreat_height, "retreat upwards"),
         ]

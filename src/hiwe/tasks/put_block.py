@@ -8,6 +8,7 @@ import numpy as np
 
 from hiwe.geometry.rotations import rot_about
 from hiwe.outcome import Evaluation
+from hiwe.planning.protocol import move_line
 from hiwe.sim.world import World, WorldBuilder
 from hiwe.tasks.base import BoxObject, Task, footprint_contains
 from hiwe.tasks.colors import rgba
@@ -92,12 +93,17 @@ class PutBlock(Task):
     def evaluate(self, world: World) -> Evaluation:
         p, Rb = self.pose_of(world, "block")
         t, Rt = self.pose_of(world, "target")
+        return Evaluation.judge(self._checks(world, p, Rb, t, Rt), distance_m=float(np.linalg.norm(p[:2] - t[:2])))
+
+    def _checks(self, world: World, p: np.ndarray, Rb: np.ndarray, t: np.ndarray,
+                Rt: np.ndarray) -> list[tuple[str, bool, str]]:
+        """The success predicates, given the block's (``p``, ``Rb``) and the target's (``t``, ``Rt``) poses."""
         bottom = p[2] - self.BLOCK / 2
-        return Evaluation.judge([
+        return [
             ("on_target", *self._on_target(p, Rb, t, Rt)),
             ("resting", bottom < 0.01, f"block bottom {bottom * 100:.1f} cm above the table"),
             self.released_check(world, "block", "block"),
-        ], distance_m=float(np.linalg.norm(p[:2] - t[:2])))
+        ]
 
 class PushBlock(PutBlock):
     """Slide the block onto the target (RLBench's stock ``slide_block_to_target``).
@@ -113,7 +119,10 @@ class PushBlock(PutBlock):
     **Success Conditions**
         RLBench's detector is a 1 x 1 cm sensor at the target centre that fires when part of the block is in it:
         the block's footprint (grown by 5 mm) covers the target centre, its bottom is within 1 cm of the table,
-        and it is not held.
+        and it is not held. The task is non-prehensile: the block must also never have been lifted, i.e. its lowest
+        corner stayed within :attr:`LIFT_LIMIT` (1 cm) of the table at every physics step of the episode (a block
+        tipped onto its edge still touches the table and counts as not lifted). Watched by a step hook, so a
+        pick-and-place that happens to end on the target fails.
     """
 
     name: ClassVar[str] = "push_block"
@@ -121,6 +130,55 @@ class PushBlock(PutBlock):
     MASS = 0.356
     GRASPABLE = False  # as in RLBench: never welded in attach mode (friction grasps still work)
     TARGET = 0.10
+    #: highest the block's lowest corner may ever rise above the table, metres
+    LIFT_LIMIT = 0.01
+
+    #: how far the reference push leans the closed fingers into the push from vertical, degrees (seeds 0-29: 29/30
+    #: at 20, 26/30 at 45, 14/30 upright: an upright hand pushing near the robot jams its wrist)
+    PUSH_TILT_DEG = 20.0
+
+    def initialize_episode(self, world: World, rng: np.random.Generator) -> None:
+        super().initialize_episode(world, rng)
+        self._body = world.model.body("obj/block/0").id
+        self._highest = self._bottom(world)
+        world.step_hooks.append(self._watch)
+
+    def reference_plan(self, world: World) -> Plan:
+        """PRIVILEGED: push the true block straight at the target's centre with closed fingers side by side, leaning
+        :attr:`PUSH_TILT_DEG` into the push, from 5 cm behind its back face at half its height, until its centre is
+        over the target's."""
+        p, Rb = self.pose_of(world, "block")
+        t, _ = self.pose_of(world, "target")
+        d = t[:2] - p[:2]
+        u = d / max(float(np.linalg.norm(d)), 1e-9)
+        back = self.BLOCK / 2 * (abs(u @ Rb[:2, 0]) + abs(u @ Rb[:2, 1]))  # centre to the back face, along u
+        start, end, z = p[:2] - u * (back + 0.05), t[:2] - u * (back + 0.01), self.BLOCK / 2
+        tilt = np.deg2rad(self.PUSH_TILT_DEG)
+        approach = np.array([u[0] * np.sin(tilt), u[1] * np.sin(tilt), -np.cos(tilt)])
+        closing = np.array([-u[1], u[0], 0.0])
+        return self.plan_from_lines([
+            "close",
+            move_line((*start, self.BLOCK + 0.05), approach=approach, closing=closing),
+            move_line((*start, z), linear=True),
+            move_line((*end, z), linear=True),
+            move_line((*end, self.BLOCK + 0.10), linear=True),
+        ])
+
+    def _bottom(self, world: World) -> float:
+        """World z (metres) of the block's lowest corner (the table top is z = 0)."""
+        R = world.data.xmat[self._body].reshape(3, 3)
+        return float(world.data.xpos[self._body][2] - np.abs(R[2]).sum() * self.BLOCK / 2)
+
+    def _watch(self, world: World) -> None:
+        """Step hook: the highest the block's lowest corner has been this episode."""
+        self._highest = max(self._highest, self._bottom(world))
+
+    def _checks(self, world: World, p: np.ndarray, Rb: np.ndarray, t: np.ndarray,
+                Rt: np.ndarray) -> list[tuple[str, bool, str]]:
+        highest = max(self._highest, self._bottom(world))
+        return [*super()._checks(world, p, Rb, t, Rt),
+                ("never_lifted", highest < self.LIFT_LIMIT,
+                 f"block lifted: its bottom rose {highest * 100:.1f} cm above the table (push it, do not carry it)")]
 
     def _on_target(self, p: np.ndarray, Rb: np.ndarray, t: np.ndarray, Rt: np.ndarray) -> tuple[bool, str]:
         covers = footprint_contains(p, Rb, (self.BLOCK / 2, self.BLOCK / 2), t, margin=0.005)

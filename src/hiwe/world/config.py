@@ -19,9 +19,9 @@ from hiwe.errors import ConfigError
 class WorldModelConfig:
     """Where obstacles, the robot-free cloud and the collision world come from, and their resolution."""
 
-    backend: Literal["sensor", "simulator"] = "simulator"
-    """sensor: RGB-D + calibration + joint state + the robot's own model; simulator: PRIVILEGED segmentation and
-    the true MuJoCo scene (still the default: the sensor world is below its success goal, see BENCHMARKS.md)"""
+    backend: Literal["sensor", "simulator"] = "sensor"
+    """sensor (the default): RGB-D + calibration + joint state + the robot's own model; simulator: PRIVILEGED
+    segmentation and the true MuJoCo scene, kept as a ceiling and for debugging"""
     voxel: float = 0.01
     """occupancy voxel edge of the collision world, m"""
     margin: float = -0.008
@@ -30,6 +30,14 @@ class WorldModelConfig:
     about 1 mm (contact moves touch their objects; measured on 4 contact-heavy tasks: 11/12 vs 5/12 at 0)"""
     obstacle_points: int = 12
     """points per perceived obstacle cluster given to the planner"""
+    denoise: bool = True
+    """median-filter (5 x 5) a frame's depth when its noise, estimated from the frame itself, exceeds
+    denoise_threshold at its median depth (hiwe.world.denoise; exact depth passes untouched)"""
+    denoise_threshold: float = 0.001
+    """estimated depth noise (standard deviation at the frame's median depth) above which it is filtered, m"""
+    noisy_min_points: int = 3
+    """points of the fused cloud (4 mm voxels) a 'voxel' of the collision world needs when the depth was noisy
+    (denoised): isolated noise points leave space free; with exact depth every point counts"""
     reobserve: bool = True
     """observe again after each gripper command (the arm has changed the scene) before planning the next motion"""
 

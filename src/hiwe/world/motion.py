@@ -40,8 +40,10 @@ class PerceivedScene:
     """
 
     def __init__(self, perceived: PerceivedWorld, robot: RobotModel, *, voxel: float, margin: float,
-                 reobserve: Callable[[PerceivedWorld, dict], PerceivedWorld] | None = None) -> None:
+                 reobserve: Callable[[PerceivedWorld, dict], PerceivedWorld] | None = None,
+                 min_points: int = 1) -> None:
         self.robot, self.voxel, self.margin, self.reobserve = robot, voxel, margin, reobserve
+        self.min_points = min_points
         self.attached: AttachedObject | None = None
         self.observations = 1
         self._use(perceived)
@@ -50,10 +52,17 @@ class PerceivedScene:
         self.perceived = perceived
         objects = {n: c.points for n, c in perceived.scene.objects.items() if len(c)}
         obstacles = perceived.scene.obstacles.points
-        if len(obstacles) and objects:  # what an object rests on or is part of (a lamp's base under its button)
-            near = {n: cKDTree(p).query(obstacles)[0] < ASSEMBLY for n, p in objects.items()}
-            objects = {n: np.concatenate([p, obstacles[near[n]]]) for n, p in objects.items()}
-        self.grid = OccupancyGrid(perceived.cloud.points, perceived.plane, objects=objects, voxel=self.voxel)
+        cloud = perceived.cloud.points
+        if objects:
+            trees = {n: cKDTree(p) for n, p in objects.items()}
+            if len(obstacles):  # what an object rests on or is part of (a lamp's base under its button)
+                objects = {n: np.concatenate([p, obstacles[trees[n].query(obstacles)[0] < ASSEMBLY]])
+                           for n, p in objects.items()}
+            if len(cloud):  # the object's own surface points that its segmentation left out (its edges)
+                objects = {n: np.concatenate([p, cloud[trees[n].query(cloud, distance_upper_bound=self.voxel)[0]
+                                                       < self.voxel]]) for n, p in objects.items()}
+        self.grid = OccupancyGrid(perceived.cloud.points, perceived.plane, objects=objects, voxel=self.voxel,
+                                  min_points=self.min_points)
 
     def kinematics(self, world: object) -> mujoco.MjModel:
         """The robot's own model (robot joints and TCP site; nothing of the scene)."""

@@ -96,6 +96,8 @@ class OccupancyGrid:
             the box, so it only needs to exceed the largest clearance asked for).
         min_height: points less than this above the plane are the plane's (table points, depth noise), metres.
         fill_below: fill every occupied column down to the plane (unknown space under a visible top is solid).
+        min_points: fewest points of ``points`` a voxel needs to be occupied (objects' voxels always are): above 1,
+            isolated depth-noise points (a noisy camera's table points a centimetre up) leave space free.
 
     Attributes:
         origin: (3,) world position of voxel (0, 0, 0)'s centre; ``shape`` (nx, ny, nz); ``voxel`` metres.
@@ -117,6 +119,7 @@ class OccupancyGrid:
         pad: float = 0.2,
         min_height: float = 0.01,
         fill_below: bool = True,
+        min_points: int = 1,
     ) -> None:
         if not voxel > 0 or pad < 0:
             raise ValueError(f"voxel must be > 0 and pad >= 0, got {voxel} and {pad}")
@@ -144,6 +147,9 @@ class OccupancyGrid:
         for lab, s in enumerate(kept):
             if len(s):
                 ijk = self.index(s)
+                if lab == 0 and min_points > 1:  # the cloud's voxels need min_points points (isolated noise does not)
+                    cells, counts = np.unique(ijk, axis=0, return_counts=True)
+                    ijk = cells[counts >= min_points]
                 labels[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = lab  # objects come after the cloud: their label wins
         if fill_below:
             labels = self._fill_columns(labels)

@@ -23,6 +23,7 @@ from hiwe.geometry.lifting import lift_scene
 from hiwe.sim.sensors import EpisodeSensors, SensorConfig
 from hiwe.types import ObjectPoints2D, Observation, SceneDescription, Workspace
 from hiwe.world.config import WorldModelConfig
+from hiwe.world.denoise import denoise_observation
 from hiwe.world.frames import usable_frames
 
 #: added to the episode seed for the world model's own generator (RANSAC), so the episode's draws are unchanged.
@@ -45,6 +46,7 @@ class WorldStage:
     def __init__(self, world: WorldModelConfig, sensors: SensorConfig) -> None:
         self.config, self.sensors = world, sensors
         self._model = None
+        self._noisy = False
 
     def observe(self, world, instruction: str, seed: int) -> tuple[Observation, dict[str, ObservationError]]:
         """Observe, apply the episode's sensor faults, drop unusable frames: (observation, camera -> why dropped).
@@ -55,6 +57,16 @@ class WorldStage:
         faults = EpisodeSensors(self.sensors, seed)
         obs = faults(world.observe(instruction))
         return usable_frames(obs, expected=world.cameras)
+
+    def _sensed(self, obs: Observation) -> Observation:
+        """What the sensor world reads of ``obs``: no segmentation, depth denoised where it is noisy (then
+        ``self._noisy`` is set: the collision world asks more points of a voxel)."""
+        sensed = without_segmentation(obs)
+        if not self.config.denoise:
+            return sensed
+        sensed, noisy = denoise_observation(sensed, self.config.denoise_threshold)
+        self._noisy = self._noisy or noisy
+        return sensed
 
     def describe(self, world, obs: Observation, views: list[ObjectPoints2D], *, obstacles: bool, seed: int,
                  ) -> tuple[SceneDescription, Callable[[], PointCloud], object | None]:
@@ -72,7 +84,8 @@ class WorldStage:
 
         if self._model is None:
             self._model = SensorWorldModel(self.config)
-        sensed = without_segmentation(obs)
+        self._noisy = False
+        sensed = self._sensed(obs)
         scene = lift_scene(sensed, views, Workspace(), obstacles=False)
         rng = np.random.default_rng([int(seed), _WORLD_SEED])
         perceived = self._model.build(sensed, {o.name: o.points for o in scene.objects}, rng)
@@ -82,9 +95,10 @@ class WorldStage:
         def reobserve(previous, moved):  # objects re-grown from where they were seen last or released
             again, _ = self.observe(world, obs.instruction, seed)
             seeds = {n: c.points for n, c in previous.scene.objects.items() if len(c)} | moved
-            return self._model.build(without_segmentation(again), seeds, rng)
+            return self._model.build(self._sensed(again), seeds, rng)
 
         motion = PerceivedScene(perceived, self._model.robot, voxel=self.config.voxel, margin=self.config.margin,
-                                reobserve=reobserve if self.config.reobserve else None)
+                                reobserve=reobserve if self.config.reobserve else None,
+                                min_points=self.config.noisy_min_points if self._noisy else 1)
         return scene, lambda: perceived.cloud, motion
 
