@@ -136,6 +136,28 @@ def test_attach_mode_never_welds_a_non_graspable_object():
         env.close()
 
 
+def test_push_block_fails_when_the_block_was_lifted_on_the_way():
+    env = TaskEnv("push_block")
+    try:
+        env.reset(0)
+        w, task = env.world, env.task
+        target = task.pose_of(w, "target")[0]
+        qadr = w.model.jnt_qposadr[w.model.body("obj/block/0").jntadr[0]]
+        w.data.qpos[qadr + 2] += 0.03  # carried 3 cm up for a moment (as a pick-and-place would) ...
+        w.step(1)
+        w.data.qpos[qadr:qadr + 3] = [target[0], target[1], task.BLOCK / 2 + 0.001]  # ... then set on the target
+        w.data.qvel[:] = 0
+        w.step(300)
+        ev = env.evaluate()
+        assert ev.predicates["on_target"] and ev.predicates["resting"] and ev.predicates["released"]
+        assert not ev.predicates["never_lifted"] and not ev.success and "lifted" in ev.reason
+        env.reset(0)  # a new episode forgets it; a block never lifted passes the check
+        env.world.step(300)
+        assert env.evaluate().predicates["never_lifted"]
+    finally:
+        env.close()
+
+
 def test_hiwe_tasks_lists_instructions_and_renders_a_picture_per_task(tmp_path, capsys):
     from PIL import Image
 

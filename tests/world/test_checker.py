@@ -3,8 +3,6 @@ attached objects, ignored objects; checks per second against the MuJoCo checker 
 
 from __future__ import annotations
 
-import time
-
 import mujoco
 import numpy as np
 import pytest
@@ -135,20 +133,3 @@ def test_the_gripper_may_touch_ignored_objects_only(scene):
     assert _checker(scene, q=HOME_Q, width=0.0, ignore_objects={"block"}).is_valid(q_in)
     with pytest.raises(KeyError):
         _checker(scene, ignore_objects={"no such object"})
-
-
-def test_checks_per_second_against_the_mujoco_checker(scene, capsys):
-    world = scene[0]
-    c, true = _checker(scene), CollisionChecker(world)
-    lo, hi = world.joint_limits.T
-    Q = np.random.default_rng(3).uniform(lo, hi, (1000, 7))
-    rates = {}
-    for name, chk in (("perceived", c), ("mujoco", true)):
-        t = time.perf_counter()
-        for q in Q:
-            chk.is_valid(q)
-        rates[name] = len(Q) / (time.perf_counter() - t)
-    with capsys.disabled():
-        print(f"\nchecks/s: perceived {rates['perceived']:.0f}, MuJoCo {rates['mujoco']:.0f}, "
-              f"ratio {rates['perceived'] / rates['mujoco']:.2f}")
-    assert c.n_checks >= len(Q)

@@ -76,3 +76,14 @@ def test_tilted_plane_bounds_the_fill_and_coefficients_are_exact():
 def test_a_stray_far_point_is_refused():
     with pytest.raises(ValueError, match="exceeds"):
         OccupancyGrid(np.array([[0.5, 0.0, 0.1], [40.0, 30.0, 20.0]]), voxel=VOXEL)
+
+
+def test_min_points_leaves_isolated_noise_free_but_never_an_objects_voxel():
+    lone = np.array([[0.2, 0.2, 0.05]])  # one stray point 5 cm up
+    dense = np.full((5, 3), [0.4, 0.0, 0.05]) + np.random.default_rng(4).uniform(-0.003, 0.003, (5, 3))
+    obj = np.array([[0.6, 0.0, 0.05]])  # a single point of a labelled object
+    pts = np.vstack([lone, dense, obj])
+    strict = OccupancyGrid(pts, objects={"thing": obj}, voxel=VOXEL, min_points=3)
+    assert not strict.is_occupied(lone).any()
+    assert strict.is_occupied(dense[:1]).all() and strict.is_occupied(obj).all()
+    assert OccupancyGrid(pts, voxel=VOXEL).is_occupied(lone).all()  # every point counts by default

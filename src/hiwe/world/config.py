@@ -35,6 +35,10 @@ class WorldModelConfig:
     denoise_threshold at its median depth (hiwe.world.denoise; exact depth passes untouched)"""
     denoise_threshold: float = 0.001
     """estimated depth noise (standard deviation at the frame's median depth) above which it is filtered, m"""
+    refine_extrinsics: bool = True
+    """correct each camera's pose against the robot's own body seen at its measured joint state (point-to-plane
+    ICP; a camera that sees too little of the robot against the others; hiwe.world.extrinsics); a pose that
+    already agrees is left alone"""
     noisy_min_points: int = 3
     """points of the fused cloud (4 mm voxels) a 'voxel' of the collision world needs when the depth was noisy
     (denoised): isolated noise points leave space free; with exact depth every point counts"""

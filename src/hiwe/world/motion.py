@@ -22,8 +22,9 @@ from hiwe.world.model import PerceivedWorld
 from hiwe.world.occupancy import OccupancyGrid
 from hiwe.world.robot_model import RobotModel
 
-#: obstacle points this close to a pointed object join its label in the collision world (what it rests on or is part
-#: of), so that the gripper's contact moves may touch them; metres. The planner's obstacles are not changed.
+#: points of the cloud this close to a pointed object join its label in the collision world (what it rests on or is
+#: part of, and its own points the segmentation missed), so that the gripper's contact moves may touch them; metres.
+#: The planner's obstacles are not changed.
 ASSEMBLY = 0.025
 
 
@@ -51,16 +52,11 @@ class PerceivedScene:
     def _use(self, perceived: PerceivedWorld) -> None:
         self.perceived = perceived
         objects = {n: c.points for n, c in perceived.scene.objects.items() if len(c)}
-        obstacles = perceived.scene.obstacles.points
         cloud = perceived.cloud.points
-        if objects:
-            trees = {n: cKDTree(p) for n, p in objects.items()}
-            if len(obstacles):  # what an object rests on or is part of (a lamp's base under its button)
-                objects = {n: np.concatenate([p, obstacles[trees[n].query(obstacles)[0] < ASSEMBLY]])
-                           for n, p in objects.items()}
-            if len(cloud):  # the object's own surface points that its segmentation left out (its edges)
-                objects = {n: np.concatenate([p, cloud[trees[n].query(cloud, distance_upper_bound=self.voxel)[0]
-                                                       < self.voxel]]) for n, p in objects.items()}
+        if objects and len(cloud):  # what an object rests on or is part of (a lamp's base under its button), and
+            # the object's own surface points its segmentation left out (a button's sides, a block's edges)
+            objects = {n: np.concatenate([p, cloud[cKDTree(p).query(cloud, distance_upper_bound=ASSEMBLY)[0]
+                                                   < ASSEMBLY]]) for n, p in objects.items()}
         self.grid = OccupancyGrid(perceived.cloud.points, perceived.plane, objects=objects, voxel=self.voxel,
                                   min_points=self.min_points)
 

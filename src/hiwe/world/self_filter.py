@@ -88,6 +88,8 @@ class RobotSelfFilter:
         groups = np.flatnonzero(self._vopt.geomgroup)
         self._drawn = np.flatnonzero(np.isin(m.geom_group, groups) & (m.geom_rgba[:, 3] > 0))
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._cache: dict[tuple, np.ndarray] = {}  # (K, T, size) -> depth, for the robot posed as _cache_pose
+        self._cache_pose = b""
 
     # --- rendering ----------------------------------------------------------------------------------------
     def _renderer(self, size: tuple[int, int]) -> mujoco.Renderer:
@@ -121,6 +123,15 @@ class RobotSelfFilter:
         """(H, W) float64 depth (metres along the camera's z axis) of the robot as posed now, seen by an OpenCV
         camera with intrinsics ``K`` (3, 3) at ``T_world_camera`` (4, 4, camera-to-world) and image ``size``
         (width, height); +inf where the robot is not in view."""
+        pose = self.robot_model.data.qpos.tobytes()
+        if self._cache_pose != pose:  # the robot moved: earlier renders are stale
+            self._cache, self._cache_pose = {}, pose
+        key = (np.asarray(K, dtype=float).tobytes(), np.asarray(T_world_camera, dtype=float).tobytes(), tuple(size))
+        if key not in self._cache:  # the same view of the same pose is rendered once
+            self._cache[key] = self._render_depth(K, T_world_camera, size)
+        return self._cache[key].copy()
+
+    def _render_depth(self, K: np.ndarray, T_world_camera: np.ndarray, size: tuple[int, int]) -> np.ndarray:
         if not self._in_view(K, T_world_camera, size):
             return np.full((size[1], size[0]), np.inf)
         r = self._renderer(size)

@@ -24,6 +24,7 @@ from hiwe.sim.sensors import EpisodeSensors, SensorConfig
 from hiwe.types import ObjectPoints2D, Observation, SceneDescription, Workspace
 from hiwe.world.config import WorldModelConfig
 from hiwe.world.denoise import denoise_observation
+from hiwe.world.extrinsics import refine_extrinsics
 from hiwe.world.frames import usable_frames
 
 #: added to the episode seed for the world model's own generator (RANSAC), so the episode's draws are unchanged.
@@ -47,6 +48,7 @@ class WorldStage:
         self.config, self.sensors = world, sensors
         self._model = None
         self._noisy = False
+        self.refinements: dict = {}
 
     def observe(self, world, instruction: str, seed: int) -> tuple[Observation, dict[str, ObservationError]]:
         """Observe, apply the episode's sensor faults, drop unusable frames: (observation, camera -> why dropped).
@@ -60,12 +62,14 @@ class WorldStage:
 
     def _sensed(self, obs: Observation) -> Observation:
         """What the sensor world reads of ``obs``: no segmentation, depth denoised where it is noisy (then
-        ``self._noisy`` is set: the collision world asks more points of a voxel)."""
+        ``self._noisy`` is set: the collision world asks more points of a voxel), each camera's pose refined against
+        the robot's body (``self.refinements``: camera -> what was done)."""
         sensed = without_segmentation(obs)
-        if not self.config.denoise:
-            return sensed
-        sensed, noisy = denoise_observation(sensed, self.config.denoise_threshold)
-        self._noisy = self._noisy or noisy
+        if self.config.denoise:
+            sensed, noisy = denoise_observation(sensed, self.config.denoise_threshold)
+            self._noisy = self._noisy or noisy
+        if self.config.refine_extrinsics:
+            sensed, self.refinements = refine_extrinsics(sensed, self._model.filter)
         return sensed
 
     def describe(self, world, obs: Observation, views: list[ObjectPoints2D], *, obstacles: bool, seed: int,
