@@ -28,35 +28,44 @@ from hiwe.eval.summary import summarize  # noqa: E402
 SENSOR_ROW = "sensor-only world"
 
 
-def build_times(n: int = 5) -> tuple[float, float]:
-    """Median world-model build time (s) per observation of 4 x 256^2 frames over ``n`` task scenes, and the
-    median simulator observation time, measured after one warm-up build."""
+def build_times(n: int = 5) -> dict[str, float]:
+    """Median seconds per observation of 4 x 256^2 frames over ``n`` task scenes, after one warm-up: ``observe``
+    (the simulator renders the frames), ``build`` (the sensor world model alone: self-filter render, fusion, plane
+    fit, segmentation), ``describe`` (everything the sensor world does with an observation: depth check, extrinsic
+    check, lifting, the world model, the collision grid) on exact frames, and ``describe_faulty`` on frames with
+    depth noise k = 0.003 and a 5 mm / 0.5 deg calibration error (denoising and pose refinement then work)."""
     import numpy as np
 
     from hiwe.env import TaskEnv
-    from hiwe.geometry.lifting import lift_scene
-    from hiwe.perception.config import PointerConfig, make_pointer
-    from hiwe.world.model import SensorWorldModel
+    from hiwe.outcome import EpisodeArtefacts
+    from hiwe.pipeline import AgentConfig, HiWEAgent
+    from hiwe.sim.sensors import SensorConfig
     from hiwe.world.stage import without_segmentation
 
-    wm, builds, observes = SensorWorldModel(), [], []
+    times: dict[str, list[float]] = {"observe": [], "build": [], "describe": [], "describe_faulty": []}
+    clean = HiWEAgent()
+    faulty = HiWEAgent(AgentConfig(sensors=SensorConfig(depth_noise_k=0.003, extrinsic_mm=5.0, extrinsic_deg=0.5)))
     for k, task in enumerate(["put_block", "play_jenga", "put_knife", "sort_mustard", "take_umbrella"][:n]):
         env = TaskEnv(task)
         ins = env.reset(k)
         t = time.perf_counter()
-        obs = env.world.observe(ins)
-        observes.append(time.perf_counter() - t)
-        scene = lift_scene(obs, [make_pointer(PointerConfig(), env.task.relevant_objects).point(obs.cameras["front"],
-                                                                                              ins)])
-        seeds = {o.name: o.points for o in scene.objects}
-        sensed = without_segmentation(obs)
-        wm.build(sensed, seeds, np.random.default_rng(0))  # warm-up (GL context, renderer)
-        t = time.perf_counter()
-        wm.build(sensed, seeds, np.random.default_rng(0))
-        builds.append(time.perf_counter() - t)
+        env.world.observe(ins)
+        times["observe"].append(time.perf_counter() - t)
+        for key, agent in (("describe", clean), ("describe_faulty", faulty)):
+            obs, _ = agent.world_stage.observe(env.world, ins, k)
+            views = agent._point_views(agent._make_pointer(env), obs, ins, EpisodeArtefacts())
+            agent.world_stage.describe(env.world, obs, views, obstacles=True, seed=k)  # warm-up (GL, renderer)
+            t = time.perf_counter()
+            scene, _, _ = agent.world_stage.describe(env.world, obs, views, obstacles=True, seed=k)
+            times[key].append(time.perf_counter() - t)
+            if key == "describe":
+                model, sensed = agent.world_stage._model, without_segmentation(obs)
+                seeds = {o.name: o.points for o in scene.objects}
+                t = time.perf_counter()
+                model.build(sensed, seeds, np.random.default_rng(0))
+                times["build"].append(time.perf_counter() - t)
         env.close()
-    wm.close()
-    return statistics.median(builds), statistics.median(observes)
+    return {key: statistics.median(v) for key, v in times.items()}
 
 
 def check_rates(n: int = 2000, seed: int = 0) -> tuple[float, float, int]:
@@ -144,10 +153,13 @@ def main() -> int:
     for h, label in s.variants:
         tot = {k: sum(s.failures.get((h, t), {}).get(k, 0) for t in tasks) for k in s.categories()}
         lines.append(f"| {label} | " + " | ".join(str(tot[k]) for k in s.categories()) + " |")
-    build, observe = build_times()
-    lines += ["", f"World-model build per observation (4 x 256^2 frames: self-filter render, fusion, plane fit, "
-              f"segmentation; median of 5 task scenes after a warm-up): {build:.3f} s (goal <= 0.3 s); the simulator's "
-              f"observation itself: {observe:.3f} s."]
+    bt = build_times()
+    lines += ["", "Per observation of 4 x 256^2 frames (median of 5 task scenes after a warm-up): world-model build "
+              f"(self-filter render, fusion, plane fit, segmentation) {bt['build']:.3f} s (goal <= 0.3 s); everything "
+              f"the sensor world does with an observation (depth-noise and calibration checks, lifting, the world "
+              f"model, the collision grid) {bt['describe']:.3f} s on exact frames and {bt['describe_faulty']:.3f} s "
+              f"on frames with depth noise k = 0.003 and a 5 mm / 0.5 deg calibration error (denoised, poses "
+              f"refined); the simulator's observation itself {bt['observe']:.3f} s."]
     perceived, mujoco_rate, agree = check_rates()
     lines += [f"Collision checks per second (one arm configuration, in one process; 2,000 random configurations "
               f"within the joint limits in a Put_block scene): perceived world {perceived:,.0f}/s, PRIVILEGED MuJoCo "
