@@ -158,3 +158,22 @@ def test_unusable_frames_are_dropped_with_their_typed_reason(obs):
         usable_frames(dataclasses.replace(obs, cameras={"front": bad["front"]}))
     with pytest.raises(MalformedFrameError):
         dataclasses.replace(front, depth=front.depth.astype(np.float64))
+
+
+def test_a_reobservation_draws_new_noise_but_keeps_the_calibration_error():
+    from hiwe.world.config import WorldModelConfig
+    from hiwe.world.stage import WorldStage
+
+    env = TaskEnv("put_block")
+    try:
+        env.reset(0)
+        stage = WorldStage(WorldModelConfig(), SensorConfig(depth_noise_k=0.003, extrinsic_mm=5.0))
+        first, _ = stage.observe(env.world, "x", 0)
+        again, _ = stage.observe(env.world, "x", 0, again=True)
+        restart, _ = stage.observe(env.world, "x", 0)  # a new episode with the same seed: the same faults
+        for name, f in first.cameras.items():
+            assert not np.allclose(f.depth, again.cameras[name].depth, equal_nan=True)
+            assert np.array_equal(f.T_world_camera, again.cameras[name].T_world_camera)
+            assert np.array_equal(f.depth, restart.cameras[name].depth, equal_nan=True)
+    finally:
+        env.close()

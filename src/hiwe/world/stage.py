@@ -49,15 +49,22 @@ class WorldStage:
         self._model = None
         self._noisy = False
         self.refinements: dict = {}
+        self._faults: EpisodeSensors | None = None
 
-    def observe(self, world, instruction: str, seed: int) -> tuple[Observation, dict[str, ObservationError]]:
+    def observe(self, world, instruction: str, seed: int, *, again: bool = False,
+                ) -> tuple[Observation, dict[str, ObservationError]]:
         """Observe, apply the episode's sensor faults, drop unusable frames: (observation, camera -> why dropped).
+
+        The first observation of an episode (``again=False``) starts the episode's faulty sensors from ``seed``;
+        a re-observation (``again=True``) keeps their calibration errors and draws new noise and dropouts, as a
+        real camera's next frame would.
 
         Raises:
             CameraLostError: no usable camera is left.
         """
-        faults = EpisodeSensors(self.sensors, seed)
-        obs = faults(world.observe(instruction))
+        if not again or self._faults is None or self._faults.seed != int(seed):
+            self._faults = EpisodeSensors(self.sensors, seed)
+        obs = self._faults(world.observe(instruction))
         return usable_frames(obs, expected=world.cameras)
 
     def _sensed(self, obs: Observation) -> Observation:
@@ -97,7 +104,7 @@ class WorldStage:
             scene = replace(scene, obstacles=perceived.obstacle_points(self.config.obstacle_points))
 
         def reobserve(previous, moved):  # objects re-grown from where they were seen last or released
-            again, _ = self.observe(world, obs.instruction, seed)
+            again, _ = self.observe(world, obs.instruction, seed, again=True)
             seeds = {n: c.points for n, c in previous.scene.objects.items() if len(c)} | moved
             return self._model.build(self._sensed(again), seeds, rng)
 
