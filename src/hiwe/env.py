@@ -23,6 +23,9 @@ class TaskEnv:
         world_config: camera/physics options.
     """
 
+    #: the suite's name (HiWE's own tasks)
+    suite = "hiwe"
+
     def __init__(self, task: str | Task, world_config: WorldConfig | None = None) -> None:
         self.task: Task = TASKS.make(task) if isinstance(task, str) else task
         builder = WorldBuilder(world_config)

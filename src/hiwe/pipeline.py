@@ -144,6 +144,7 @@ class HiWEAgent:
         Returns:
             (result, artefacts): what each stage reached produced (the fields of stages not reached stay None).
         """
+        self.config.world.check_suite(getattr(env, "suite", "hiwe"))  # ConfigError before anything runs
         sampled = env.reset(seed)
         instruction = instruction or sampled
         rng = np.random.default_rng(seed)

@@ -1,10 +1,16 @@
-"""The unchanged HiWE pipeline (oracle pointer, rules planner) on robosuite's tasks, judged by _check_success()."""
+"""The unchanged HiWE pipeline (oracle pointer, rules planner; the PRIVILEGED simulator world: robosuite's cell is not
+the one HiWE's sensor world models) on robosuite's tasks, judged by _check_success()."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from hiwe.pipeline import HiWEAgent
+from hiwe.errors import ConfigError
+from hiwe.pipeline import AgentConfig, HiWEAgent
+from hiwe.world.config import WorldModelConfig
+
+SIMULATOR_WORLD = AgentConfig(world=WorldModelConfig(backend="simulator"))
 
 
 def test_reset_is_reproducible_from_the_seed(lift_env):
@@ -28,8 +34,13 @@ def test_the_arm_holds_still_under_the_servos(lift_env):
 
 
 def test_lift_succeeds_for_fixed_seeds(lift_env):  # ~10 s: kept in the fast tier
-    agent = HiWEAgent()
+    agent = HiWEAgent(SIMULATOR_WORLD)
     results = [agent.run_episode(lift_env, seed)[0] for seed in range(5)]
     ok = [r.success for r in results]
     assert sum(ok) >= 4, [(r.seed, r.failed_stage, r.failure_reason) for r in results]
     assert all(r.info["check"] == "robosuite Lift._check_success()" for r in results)
+
+
+def test_the_sensor_world_refuses_robosuite_before_the_episode(lift_env):
+    with pytest.raises(ConfigError, match="--world.backend simulator"):
+        HiWEAgent().run_episode(lift_env, 0)

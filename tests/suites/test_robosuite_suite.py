@@ -8,6 +8,7 @@ from hiwe.errors import ConfigError
 from hiwe.eval.config import EvalConfig
 from hiwe.eval.presets import resolve_tasks
 from hiwe.suites import SUITES
+from hiwe.world.config import WorldModelConfig
 
 
 def test_suites_are_registered():
@@ -30,3 +31,12 @@ def test_eval_resolves_the_suites_tasks():
 def test_robosuite_grasps_physically_only():
     with pytest.raises(ConfigError, match="friction"):
         SUITES.get("robosuite").make_env("Lift", grasp_mode="attach")
+
+
+def test_eval_refuses_the_sensor_world_on_robosuite():
+    from hiwe.eval.presets import resolve_variants
+
+    with pytest.raises(ConfigError, match="--world.backend simulator"):
+        resolve_variants(EvalConfig(suite="robosuite", tasks=("Lift",)))
+    cfg = EvalConfig(suite="robosuite", tasks=("Lift",), world=WorldModelConfig(backend="simulator"))
+    assert resolve_variants(cfg)[0].agent.world.privileged

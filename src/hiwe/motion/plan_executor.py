@@ -48,6 +48,9 @@ class MotionScene(Protocol):
     def kinematics(self, world: World) -> mujoco.MjModel:
         """The model IK and straight-line moves compute the arm's kinematics with (robot joints and TCP site)."""
 
+    def robot_spec(self, world: World) -> Any:
+        """The joint, site and body names of the robot in :meth:`kinematics`' model (a ``RobotSpec``)."""
+
     def checker(self, world: World, *, linear: bool) -> Any:
         """A checker (``is_valid``, ``is_segment_valid``, ``is_path_valid``, ``collisions``, ``q_snapshot``,
         ``world.joint_limits``) for the next motion from the arm's current state; ``linear`` motions (grasp
@@ -63,6 +66,9 @@ class SimulatorScene:
 
     def kinematics(self, world: World) -> mujoco.MjModel:
         return world.model
+
+    def robot_spec(self, world: World) -> Any:
+        return world.robot
 
     def checker(self, world: World, *, linear: bool) -> CollisionChecker:
         return CollisionChecker(world, ignore_movable=linear)
@@ -107,7 +113,7 @@ def execute_plan(
     tm = timer or (lambda _key: nullcontext())
     segments = [] if segments is None else segments
     scene = scene or SimulatorScene()
-    kin = scene.kinematics(world)
+    kin, names = scene.kinematics(world), scene.robot_spec(world)
     grasped: str | None = None  # the object of the last grasp waypoint, until the gripper closes on it
     for k, step in enumerate(plan.steps):
         if isinstance(step, GripperCommand):
@@ -130,12 +136,12 @@ def execute_plan(
             traj = None
             if step.linear:
                 try:
-                    traj = plan_linear_path(kin, checker, world.q, target, robot=world.robot)
+                    traj = plan_linear_path(kin, checker, world.q, target, robot=names)
                 except MotionError as e:
                     fallback = f"linear move not followable ({e}); joint-space path used"
             if traj is None:
                 q_goal = solve_ik(kin, target, world.q, rng=rng, allow_flip=True, is_valid=checker.is_valid,
-                                  robot=world.robot)
+                                  robot=names)
                 traj = plan_joint_path(checker, world.q, q_goal, timeout_s=cfg.rrt_timeout_s,
                                        seed=int(rng.integers(2**31)))
         t_plan = time.perf_counter() - t_plan

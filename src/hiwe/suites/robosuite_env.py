@@ -54,6 +54,9 @@ class RobosuiteEnv:
         config: cameras and image size.
     """
 
+    #: the suite's name (the sensor-only world refuses it: :meth:`hiwe.world.config.WorldModelConfig.check_suite`)
+    suite = "robosuite"
+
     def __init__(self, task: str | RobosuiteTask, config: RobosuiteConfig | None = None) -> None:
         if isinstance(task, str):
             if task not in ROBOSUITE_TASKS:

@@ -50,6 +50,17 @@ class WorldModelConfig:
             raise ConfigError(f"--world.voxel must be > 0 and --world.obstacle_points >= 0 (got "
                               f"{self.voxel}, {self.obstacle_points})")
 
+    def check_suite(self, suite: str) -> None:
+        """Refuse the sensor-only world on a suite it does not model (robosuite's scenes: another robot mount,
+        table and camera set; its robot model and self-filter are HiWE's Panda in HiWE's cell).
+
+        Raises:
+            ConfigError: naming the option that runs it.
+        """
+        if suite != "hiwe" and not self.privileged:
+            raise ConfigError(f"the sensor-only world models HiWE's own cell; suite {suite!r} runs with "
+                              f"--world.backend simulator (PRIVILEGED)")
+
     @property
     def privileged(self) -> bool:
         """True for the simulator's ground-truth world model."""

@@ -64,6 +64,10 @@ class PerceivedScene:
         """The robot's own model (robot joints and TCP site; nothing of the scene)."""
         return self.robot.model
 
+    def robot_spec(self, world: object):
+        """The robot's own model's names (:attr:`RobotModel.robot`)."""
+        return self.robot.robot
+
     def checker(self, world, *, linear: bool) -> PerceivedChecker:
         """A checker from the arm's measured state (``world.q``, ``world.finger_width()``: joint encoders)."""
         ignore = [n for n in self.grid.names if self.attached is None or n != self.attached.label] if linear else ()
