@@ -210,3 +210,12 @@ def test_fused_points_remember_their_pixel():
         uv = cloud.pixel[sel]
         back = deproject(uv, frame.depth[uv[:, 1], uv[:, 0]], frame.K, frame.T_world_camera)
         assert np.max(np.linalg.norm(back - cloud.points[sel], axis=1)) < 0.004 * np.sqrt(3) + 1e-6
+
+
+def test_seed_spread_is_exact_without_a_k_by_k_matrix():
+    from hiwe.world.segment import _diameter
+
+    g = np.random.default_rng(0)
+    for pts in (g.normal(size=(7, 3)), g.normal(size=(2000, 3)), np.c_[g.normal(size=(300, 2)), np.zeros(300)]):
+        brute = np.max(np.linalg.norm(pts[:, None] - pts[None], axis=2))
+        assert _diameter(pts) == pytest.approx(brute, rel=1e-12)

@@ -22,7 +22,8 @@ from typing import Protocol
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+from scipy.spatial.distance import cdist
 
 from hiwe.geometry.cloud import PointCloud, voxel_downsample
 
@@ -115,11 +116,25 @@ def _components(n: int, edges: np.ndarray) -> np.ndarray:
     return connected_components(graph, directed=False)[1]
 
 
+def _diameter(points: np.ndarray) -> float:
+    """Largest distance between two of the (K, 3) ``points`` (exact: over their convex hull's vertices when there
+    are many, so that a re-observation seeded with thousands of points costs no K x K matrix)."""
+    if len(points) > 64:
+        try:
+            points = points[ConvexHull(points).vertices]
+        except QhullError:  # flat or degenerate: every point is a candidate, taken in chunks
+            best = 0.0
+            for i in range(0, len(points), 256):
+                best = max(best, float(cdist(points[i:i + 256], points).max()))
+            return best
+    return float(np.max(np.linalg.norm(points[:, None] - points[None], axis=2)))
+
+
 def _seed_distance(points: np.ndarray, seeds: np.ndarray, p: SegmentParams) -> np.ndarray:
     """(N,) distance of each point to the nearest of the (K, 3) ``seeds``, inf beyond the object's growth bound."""
     if len(seeds) == 0:
         return np.full(len(points), np.inf)
-    spread = np.max(np.linalg.norm(seeds[:, None] - seeds[None], axis=2))
+    spread = _diameter(seeds)
     bound = min(p.max_growth + p.growth_per_spread * spread, p.max_growth_cap)
     return cKDTree(seeds).query(points, distance_upper_bound=bound)[0]
 
