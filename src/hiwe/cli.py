@@ -1,21 +1,23 @@
 """The ``hiwe`` command: ``hiwe <command> [options]``.
 
-==============  =====================================================  ======================================
-command         what it does                                           its options (one flag per field)
-==============  =====================================================  ======================================
-``run``         one episode: outcome, timings, result.json, pictures   :class:`hiwe.commands.run.RunConfig`
-``plan``        the planner's prompt, answers and plan for one scene   :class:`hiwe.commands.plan.PlanCommandConfig`
-``eval``        the evaluation matrix (resumable, parallel, tables)    :class:`hiwe.eval.config.EvalConfig`
-``report``      tables and plots of a stored evaluation                :class:`hiwe.eval.cli.ReportConfig`
-``presets``     the paper's tables as named presets                    :class:`hiwe.eval.cli.PresetsConfig`
-``point-eval``  the point-accuracy benchmark of a pointer              :class:`hiwe.perception.cli.PointEvalConfig`
-``tasks``       the tasks and their instructions                       :class:`hiwe.commands.tasks.TasksConfig`
-==============  =====================================================  ======================================
+=================  ===================================================  ================================================
+command            what it does                                         its options (one flag per field)
+=================  ===================================================  ================================================
+``run``            one episode: outcome, timings, result.json, images   :class:`hiwe.commands.run.RunConfig`
+``plan``           the planner's prompt, answers and plan of one scene  :class:`hiwe.commands.plan.PlanCommandConfig`
+``eval``           the evaluation matrix (resumable, parallel, tables)  :class:`hiwe.eval.config.EvalConfig`
+``report``         tables and plots of a stored evaluation              :class:`hiwe.eval.cli.ReportConfig`
+``presets``        the paper's tables as named presets                  :class:`hiwe.eval.cli.PresetsConfig`
+``point-eval``     the point-accuracy benchmark of a pointer            :class:`hiwe.perception.cli.PointEvalConfig`
+``tasks``          the tasks and their instructions                     :class:`hiwe.commands.tasks.TasksConfig`
+``data pointing``  the lite pointer's generated dataset                 :class:`hiwe.commands.lite.PointingDataConfig`
+``train pointer``  the lite pointer's training run                      :class:`hiwe.perception.lite.TrainPointerConfig`
+=================  ===================================================  ================================================
 
 The options come from the configuration dataclasses through :func:`hiwe.config.parse` (tyro): the same names
 everywhere (``--pointer.backend``, ``--planner.openai.model``, ``--output_dir``), ``--config FILE`` for a YAML
 file of the same tree, ``hiwe <command> --help`` for every option with its default. Bad input is a one-line
-error naming the flag, with exit code 2.
+error naming the flag, with exit code 2. Two-word commands (``hiwe train pointer``) name a family and a member.
 """
 
 from __future__ import annotations
@@ -56,6 +58,10 @@ COMMANDS: dict[str, Command] = {
                           "hiwe.perception.cli:PointEvalConfig", "hiwe.perception.cli:cmd_point_eval"),
     "tasks": Command("list tasks and their instructions (--render DIR draws them)",
                      "hiwe.commands.tasks:TasksConfig", "hiwe.commands.tasks:cmd_tasks"),
+    "data pointing": Command("generate the pointing dataset of the task scenes (train and held-out splits)",
+                             "hiwe.commands.lite:PointingDataConfig", "hiwe.commands.lite:cmd_data_pointing"),
+    "train pointer": Command("train the lite pointer on a pointing dataset (CPU, resumable, report)",
+                             "hiwe.perception.lite.train:TrainPointerConfig", "hiwe.commands.lite:cmd_train_pointer"),
 }
 
 
@@ -81,6 +87,8 @@ def parse_command(argv: Sequence[str]) -> tuple[str, Any]:
     if not argv:
         raise ConfigError(f"give a command: {', '.join(COMMANDS)}")
     name, rest = argv[0], list(argv[1:])
+    if name not in COMMANDS and rest and f"{name} {rest[0]}" in COMMANDS:  # two-word commands: hiwe train pointer
+        name, rest = f"{name} {rest[0]}", rest[1:]
     if name not in COMMANDS:
         raise ConfigError(f"unknown command {name!r}; valid: {', '.join(COMMANDS)}")
     cls = _load(COMMANDS[name].config)
@@ -93,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv and argv[0] in ("-h", "--help"):
         print(usage())
         return 0
-    name = argv[0] if argv else ""
+    name = " ".join(argv[:2]) if " ".join(argv[:2]) in COMMANDS else argv[0] if argv else ""
     try:
         name, cfg = parse_command(argv)
         return _load(COMMANDS[name].run)(cfg)

@@ -4,6 +4,7 @@ from hiwe.registry import Registry
 
 POINTERS = Registry("pointer")
 POINTERS.add("oracle", "hiwe.perception.oracle:OraclePointer")
+POINTERS.add("lite", "hiwe.perception.lite.pointer:LitePointer")
 POINTERS.add("qwen", "hiwe.perception.qwen:QwenPointer")
 POINTERS.add("openai", "hiwe.perception.openai_api:OpenAIPointer")
 

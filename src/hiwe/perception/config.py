@@ -72,11 +72,30 @@ class OpenAIPointerConfig:
 
 
 @dataclass(frozen=True)
+class LitePointerConfig:
+    """``lite``: the small pointer this project trains on its own generated scenes (``hiwe train pointer``)."""
+
+    checkpoint: str | None = None
+    """checkpoint file written by hiwe train pointer (None: the one shipped with hiwe)"""
+    threshold: float = 0.5
+    """relevance probability above which an object counts as asked for"""
+    presence: float = 0.3
+    """heatmap peak probability below which an asked-for object counts as not in view"""
+    threads: int = 0
+    """torch CPU threads (0: torch's default)"""
+
+    def __post_init__(self) -> None:
+        if not (0 < self.threshold < 1 and 0 < self.presence < 1) or self.threads < 0:
+            raise ConfigError("--pointer.lite.threshold and presence must be in (0, 1), threads >= 0")
+
+
+@dataclass(frozen=True)
 class PointerConfig:
     """The pointing stage: which pointer, on which camera(s), and each built-in backend's options."""
 
     backend: str = "oracle"
-    """pointer: oracle (PRIVILEGED ground truth), qwen (local Qwen-VL), openai (endpoint), or a registered name"""
+    """pointer: oracle (PRIVILEGED ground truth), lite (small pointer trained here), qwen (local Qwen-VL), openai
+    (endpoint), or a registered name"""
     camera: str = "front"
     """camera to point on"""
     cameras: tuple[str, ...] = ()
@@ -84,6 +103,7 @@ class PointerConfig:
     n_points: int = 5
     """points asked for per object"""
     oracle: OraclePointerConfig = field(default_factory=OraclePointerConfig)
+    lite: LitePointerConfig = field(default_factory=LitePointerConfig)
     qwen: QwenPointerConfig = field(default_factory=QwenPointerConfig)
     openai: OpenAIPointerConfig = field(default_factory=OpenAIPointerConfig)
 
@@ -100,7 +120,7 @@ class PointerConfig:
 
     def backend_config(self) -> Any:
         """The selected backend's own section (None for a backend without one, e.g. a third-party pointer)."""
-        return getattr(self, self.backend, None) if self.backend in ("oracle", "qwen", "openai") else None
+        return getattr(self, self.backend, None) if self.backend in ("oracle", "lite", "qwen", "openai") else None
 
 
 def make_pointer(config: PointerConfig, relevant_objects: tuple[str, ...] = ()) -> Any:

@@ -11,9 +11,8 @@ split tags. :func:`read_dataset` reads it back. Layout::
     out_dir/images/SSSS/NNNNNN.png    RGB, one file per distinct image (the samples of one view share it)
     out_dir/masks/SSSS/NNNNNN.npz     one bool (H, W) array per answer object, keyed by its name
 
-``SSSS`` is the shard, ``shard_size`` files per folder. The answer is HiWE's ``{object: (x, y), ...}`` text
-(:func:`hiwe.perception.parse.format_object_points`), pixels of the stored image, ``n_points`` points per object
-spread over its eroded mask (:func:`answer_points`).
+``SSSS`` is the shard (``shard_size`` files each). Answers: HiWE's ``{object: (x, y), ...}`` text (:func:`hiwe.
+perception.parse.format_object_points`), stored-image pixels, ``n_points`` per eroded mask (:func:`answer_points`).
 """
 
 from __future__ import annotations

@@ -1,0 +1,50 @@
+"""``hiwe data pointing`` (the lite pointer's generated dataset) and ``hiwe train pointer`` (its training run)."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from dataclasses import dataclass
+
+from hiwe.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class PointingDataConfig:
+    """Generate the pointing dataset: train and held-out splits (seeds, phrasing, colour-object, appearance)."""
+
+    output_dir: str = "outputs/pointing_data"
+    """where the splits are written (one directory each, with data.jsonl, images, masks, manifest.json)"""
+    scenes: int = 40
+    """scenes per task in the train split (the test splits get a quarter each, at least 2)"""
+    image_size: int = 128
+    """rendered image size, pixels"""
+    version: str = "v1"
+    """data version recorded in every manifest (and in checkpoints trained on it)"""
+
+    def __post_init__(self) -> None:
+        if self.scenes < 1 or self.image_size < 32:
+            raise ConfigError(f"--scenes must be >= 1 and --image_size >= 32, got {self.scenes}, {self.image_size}")
+
+
+def cmd_data_pointing(cfg: PointingDataConfig) -> int:
+    """``hiwe data pointing``: write every split; prints where."""
+    from hiwe.perception.lite.data import build_pointing_dataset
+
+    out = build_pointing_dataset(cfg.output_dir, scenes_per_task=cfg.scenes, image_size=cfg.image_size,
+                                 version=cfg.version)
+    print(f"pointing dataset written to {out}")
+    return 0
+
+
+def cmd_train_pointer(cfg) -> int:
+    """``hiwe train pointer``: train (or resume), then print the per-split report."""
+    from hiwe.perception.lite.train import train_pointer
+
+    command = "hiwe " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["train"] else ""
+    report = train_pointer(cfg, command=command)
+    for name, s in report["splits"].items():
+        rel = "-" if s["relevance_accuracy"] is None else f"{s['relevance_accuracy']:.3f}"
+        print(f"{name:16s} {s['samples']:5d} samples  point accuracy {s['point_accuracy']:.3f}  relevance {rel}")
+    print(f"checkpoint: {cfg.output_dir}/pointer.pt; report: {cfg.output_dir}/report.md, loss.png")
+    return 0

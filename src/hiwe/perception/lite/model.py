@@ -1,0 +1,142 @@
+"""The lite pointer's network: a small CPU model that reads an RGB image and an instruction and returns, per object
+name it knows, whether the instruction asks for it and where it is in the image.
+
+- **Text** (:class:`TextEncoder`): words and character trigrams of the lower-cased text hashed into
+  ``text_buckets`` buckets, an embedding bag (mean), two linear layers. Trained from scratch on the generated
+  instructions (no pretrained encoder is available offline), so a paraphrase is understood through the words and
+  trigrams it shares with the training phrasings.
+- **Relevance**: from the instruction's embedding alone, one logit per name of the vocabulary (the answer names
+  seen in training): which objects the answer must name. Multi-label (sigmoid).
+- **Where** (:class:`LitePointNet`): a 4-stage convolutional encoder (stride 8) of the image resized to
+  ``image_size``, plus normalised pixel coordinates; the features are modulated (FiLM) by the embeddings of the
+  instruction and of the object's name, and a 1 x 1 head gives a heatmap of logits at 1/8 resolution per name.
+
+Images: (B, 3, S, S) float in [0, 1]; heatmaps (B, S/8, S/8). Needs torch (``pip install -e '.[vlm]'``, which
+``make install`` does).
+"""
+
+from __future__ import annotations
+
+import re
+import zlib
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from hiwe.deps import require
+
+torch = require("torch", extra="vlm")  # this module is imported only when the lite pointer is used
+nn = torch.nn
+F = torch.nn.functional
+
+
+@dataclass(frozen=True)
+class LiteNetConfig:
+    """Sizes of :class:`LitePointNet` (stored in every checkpoint)."""
+
+    image_size: int = 128
+    """images are resized to this square size, pixels (a multiple of 8)"""
+    width: int = 32
+    """channels of the first stage (doubled at the third)"""
+    text_dim: int = 64
+    """instruction and name embedding size"""
+    text_buckets: int = 4096
+    """hashed word / trigram buckets"""
+
+    def as_dict(self) -> dict:
+        """Plain data (JSON)."""
+        return asdict(self)
+
+
+def text_features(text: str, buckets: int) -> list[int]:
+    """Hashed bucket ids of ``text``'s words and its words' character trigrams (lower case, letters only)."""
+    words = re.findall(r"[a-z]+", text.lower())
+    grams = [f"w:{w}" for w in words]
+    for w in words:
+        padded = f"<{w}>"
+        grams += [f"c:{padded[i:i + 3]}" for i in range(len(padded) - 2)]
+    return [zlib.crc32(g.encode()) % buckets for g in grams] or [0]
+
+
+class TextEncoder(nn.Module):
+    """Hashed bag of words and trigrams -> (B, text_dim) embedding."""
+
+    def __init__(self, buckets: int, dim: int) -> None:
+        super().__init__()
+        self.buckets = buckets
+        self.bag = nn.EmbeddingBag(buckets, dim, mode="mean")
+        self.mlp = nn.Sequential(nn.Linear(dim, dim), nn.ReLU(), nn.Linear(dim, dim))
+
+    def forward(self, texts: list[str]):
+        ids, offsets = [], []
+        for t in texts:
+            offsets.append(len(ids))
+            ids += text_features(t, self.buckets)
+        device = self.bag.weight.device
+        return self.mlp(self.bag(torch.tensor(ids, device=device), torch.tensor(offsets, device=device)))
+
+
+def _block(cin: int, cout: int, stride: int) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride=stride, padding=1), nn.BatchNorm2d(cout), nn.ReLU(),
+                         nn.Conv2d(cout, cout, 3, padding=1), nn.BatchNorm2d(cout), nn.ReLU())
+
+
+class LitePointNet(nn.Module):
+    """The lite pointer's network (see the module docstring).
+
+    Args:
+        vocab: the object names it can answer, in order.
+        config: sizes.
+    """
+
+    def __init__(self, vocab: list[str], config: LiteNetConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or LiteNetConfig()
+        if self.config.image_size % 8:
+            raise ValueError(f"image_size must be a multiple of 8, got {self.config.image_size}")
+        c, d = self.config.width, self.config.text_dim
+        self.vocab = list(vocab)
+        self.text = TextEncoder(self.config.text_buckets, d)
+        self.relevance = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, len(self.vocab)))
+        self.encoder = nn.Sequential(_block(5, c, 2), _block(c, c, 2), _block(c, 2 * c, 2), _block(2 * c, 2 * c, 1))
+        self.film = nn.Linear(2 * d, 4 * c)  # (scale, shift) of the 2c feature channels
+        self.context = nn.Sequential(nn.Conv2d(2 * c, 2 * c, 3, padding=2, dilation=2), nn.ReLU(),
+                                     nn.Conv2d(2 * c, 2 * c, 3, padding=4, dilation=4), nn.ReLU())
+        self.head = nn.Conv2d(2 * c, 1, 1)
+
+    @property
+    def grid(self) -> int:
+        """Heatmap side, cells."""
+        return self.config.image_size // 8
+
+    def encode_image(self, images):
+        """(B, 3, S, S) in [0, 1] -> (B, 2c, S/8, S/8) features (pixel coordinates appended as 2 channels)."""
+        b, _, h, w = images.shape
+        ys = torch.linspace(-1, 1, h, device=images.device).view(1, 1, h, 1).expand(b, 1, h, w)
+        xs = torch.linspace(-1, 1, w, device=images.device).view(1, 1, 1, w).expand(b, 1, h, w)
+        return self.encoder(torch.cat([images * 2 - 1, xs, ys], dim=1))
+
+    def relevance_logits(self, instructions: list[str]):
+        """(B, V) logits: does the instruction ask for each vocabulary name."""
+        return self.relevance(self.text(instructions))
+
+    def heatmaps(self, features, instructions: list[str], names: list[str]):
+        """(B, S/8, S/8) logits of where ``names[i]`` is in image i, for ``instructions[i]`` (features from
+        :meth:`encode_image`, one row per (image, name) pair)."""
+        cond = torch.cat([self.text(instructions), self.text(names)], dim=1)
+        scale, shift = self.film(cond).chunk(2, dim=1)
+        x = features * (1 + scale[:, :, None, None]) + shift[:, :, None, None]
+        x = x + self.context(x)
+        return self.head(x)[:, 0]
+
+
+def preprocess(rgb: np.ndarray, size: int):
+    """(H, W, 3) uint8 -> (1, 3, size, size) float tensor in [0, 1] (bilinear resize)."""
+    x = torch.from_numpy(np.array(rgb)).permute(2, 0, 1)[None].float() / 255.0
+    return F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False)
+
+
+def mask_target(mask: np.ndarray, grid: int):
+    """(grid, grid) float tensor: the fraction of each heatmap cell covered by the (H, W) bool ``mask``."""
+    m = torch.from_numpy(np.array(mask, dtype=np.float32))[None, None]
+    return F.adaptive_avg_pool2d(m, (grid, grid))[0, 0]
