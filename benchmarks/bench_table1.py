@@ -52,7 +52,7 @@ def main() -> int:
     wall = time.perf_counter() - t0
     records = list(latest_by_key(read_records(results_path(a.output))).values())
     s = summarize(records)
-    (h, _label), = s.variants[:1]
+    (h, label), = s.variants[:1]
     ours = {t: s.cells[(h, t)] for t in s.tasks}
     missing = [t for t in ORDER if t not in ours]
     head = "| method | " + " | ".join(ORDER) + " | task average |"
@@ -60,7 +60,7 @@ def main() -> int:
     paper_avg = sum(m for m, _ in PAPER_HIWE.values()) / len(PAPER_HIWE)
     row_paper = ("| HiWE, paper (PointVLM + DeepSeek R1, RLBench) | "
                  + " | ".join(f"{m:.2f}±{sd:.2f}" for m, sd in PAPER_HIWE.values()) + f" | {paper_avg:.2f} |")
-    row_ours = ("| this repo: oracle pointer (PRIVILEGED) + rules planner (scripted), MuJoCo | "
+    row_ours = (f"| this repo: {label.removeprefix('HiWE: ')}, MuJoCo | "
                 + " | ".join(ours[t].text() if t in ours else "-" for t in ORDER) + f" | {s.average[h].text()} |")
     low = min((ours[t].mean, t) for t in ours)
     n_ep = sum(c.n_episodes for c in ours.values())
@@ -75,8 +75,8 @@ def main() -> int:
         "",
         "The two rows are different systems: the paper's HiWE uses a fine-tuned PointVLM and DeepSeek R1 in "
         "RLBench (CoppeliaSim); this repo's default replaces perception with PRIVILEGED ground-truth masks and "
-        "the language model with a scripted rule-based planner, in our MuJoCo re-creations of the tasks. The "
-        "paper's numbers are copied from its Table 1, not re-run.",
+        "the language model with a scripted rule-based planner, in our MuJoCo re-creations of the tasks (its world "
+        "model is the one its row names). The paper's numbers are copied from its Table 1, not re-run.",
         "",
         head, sep, row_paper, row_ours, "",
         f"Lowest task: {low[1]} at {low[0]:.1f}%." + (f" Missing tasks: {missing}." if missing else ""),
