@@ -46,7 +46,8 @@ def main() -> int:
         wall = time.perf_counter() - t0
         records.append({"task": task, "seed": seed, "success": res.success, "wall_s": wall,
                         "timings": res.timings_s, "sim_s": res.sim_time_s, "failed_stage": res.failed_stage,
-                        "reason": res.failure_reason, "segments": res.info.get("segments", [])})
+                        "reason": res.failure_reason, "segments": res.info.get("segments", []),
+                        "grasps": len(res.info.get("grasps") or [])})
         print(f"[{i + 1}/{a.episodes}] {task} seed {seed}: {'ok' if res.success else 'FAIL'} "
               f"{wall:.2f} s  {res.failure_reason[:100]}", flush=True)
     for e in envs.values():
@@ -62,7 +63,7 @@ def main() -> int:
     exec_wall = sum(s["exec_wall_s"] for r in records for s in r["segments"] if "exec_wall_s" in s)
     exec_sim = sum(s["exec_sim_s"] for r in records for s in r["segments"] if "exec_sim_s" in s)
     rt_factor = exec_sim / exec_wall if exec_wall else float("nan")
-    grasp_eps = [r["timings"]["grasp"] for r in records if r["timings"].get("grasp", 0) > 0]
+    grasp_eps = [r["timings"]["grasp"] for r in records if r["grasps"]]  # pushes have no grasp
     rows = [
         ("whole episode, no video (median wall)", med(walls), "<= 8 s"),
         ("observe 4 cameras (RGB + depth + segmentation)", med(stage["observe"]), "<= 0.5 s"),
