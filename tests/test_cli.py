@@ -10,6 +10,10 @@ from hiwe.errors import ConfigError
 
 BAD = [
     (["run", "--seed", "-1"], "--seed must be >= 0, got -1"),
+    (["run", "--world.noisy_min_points", "0"], "--world.noisy_min_points >= 1"),
+    (["run", "--suite", "robosuite", "--task", "Lift"], "suite 'robosuite' runs with --world.backend simulator"),
+    (["train", "pointer", "--steps", "0"], "--steps must be >= 1"),
+    (["train", "pointer", "--data", "nowhere"], "nowhere: no dataset here"),
     (["run", "--seed", "x"], "--seed:"),
     (["run", "--grasp_mode", "weld"], "--grasp_mode: invalid choice 'weld'; valid: friction, attach"),
     (["run", "--planner.openai.response_format", "xml"], "--planner.openai.response_format: invalid choice 'xml'"),

@@ -46,6 +46,9 @@ class WorldModelConfig:
     """observe again after each gripper command (the arm has changed the scene) before planning the next motion"""
 
     def __post_init__(self) -> None:
+        if not self.denoise_threshold > 0 or self.noisy_min_points < 1:
+            raise ConfigError(f"--world.denoise_threshold must be > 0 and --world.noisy_min_points >= 1 (got "
+                              f"{self.denoise_threshold}, {self.noisy_min_points})")
         if not self.voxel > 0 or self.obstacle_points < 0:
             raise ConfigError(f"--world.voxel must be > 0 and --world.obstacle_points >= 0 (got "
                               f"{self.voxel}, {self.obstacle_points})")

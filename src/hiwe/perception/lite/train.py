@@ -256,9 +256,9 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
 
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
+    train_dir, eval_dirs = _split_dirs(Path(cfg.data))  # before anything is written
     out = Path(cfg.output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    train_dir, eval_dirs = _split_dirs(Path(cfg.data))
     manifest = read_manifest(train_dir)
     samples = read_dataset(train_dir)
     if cfg.max_samples:
