@@ -18,17 +18,19 @@ from hiwe.perception.parse import format_object_points, parse_object_points
 from hiwe.types import CameraFrame, ObjectPoints2D
 
 
-def spread_points(mask: np.ndarray, n: int, erode: int = 2) -> np.ndarray:
-    """``n`` pixels spread over a mask by farthest-point sampling, starting at the pixel nearest its centroid.
+def spread_points(mask: np.ndarray, n: int, erode: int = 2, rng: np.random.Generator | None = None) -> np.ndarray:
+    """``n`` pixels spread over a mask by farthest-point sampling, starting at the pixel nearest its centroid
+    (or, with ``rng``, at a pixel it draws).
 
     Args:
         mask: (H, W) bool.
         n: number of points (fewer when the mask has fewer pixels).
         erode: erosion iterations first (keeps points off the silhouette edge, where depth is unreliable);
             skipped when it would empty the mask.
+        rng: draws the first point among the (eroded) mask's pixels; None: the one nearest the centroid.
 
     Returns:
-        (n, 2) float64 pixel coordinates (u, v).
+        (n, 2) float64 pixel coordinates (u, v); (0, 2) for an empty mask.
     """
     m = mask
     if erode > 0:
@@ -39,7 +41,8 @@ def spread_points(mask: np.ndarray, n: int, erode: int = 2) -> np.ndarray:
     if len(uu) == 0:
         return np.zeros((0, 2))
     pix = np.stack([uu, vv], axis=1).astype(float)
-    return pix[farthest_point_order(pix, n)]
+    first = None if rng is None else int(rng.integers(len(pix)))
+    return pix[farthest_point_order(pix, n, first)]
 
 
 class OraclePointer:

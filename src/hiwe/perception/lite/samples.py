@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
 from hiwe.errors import ConfigError
+from hiwe.perception.oracle import spread_points
 from hiwe.perception.parse import format_object_points
 
 FORMAT = "hiwe-pointing"
@@ -110,16 +110,6 @@ def question(sample: PointingSample) -> str:
     return sample.instruction
 
 
-def _spread(pix: np.ndarray, n: int, first: int) -> np.ndarray:
-    chosen = [first]
-    dist = np.linalg.norm(pix - pix[first], axis=1)
-    for _ in range(min(n, len(pix)) - 1):
-        nxt = int(np.argmax(dist))
-        chosen.append(nxt)
-        dist = np.minimum(dist, np.linalg.norm(pix - pix[nxt], axis=1))
-    return pix[chosen]
-
-
 def answer_points(sample: PointingSample, n: int = 5, rng: np.random.Generator | None = None,
                   erode: int = 2) -> dict[str, np.ndarray]:
     """``n`` pixels inside each target mask, spread out by farthest-point sampling over the eroded mask.
@@ -140,20 +130,10 @@ def answer_points(sample: PointingSample, n: int = 5, rng: np.random.Generator |
     """
     out = {}
     for name, mask in sample.targets.items():
-        m = mask
-        if erode > 0:
-            eroded = ndimage.binary_erosion(mask, iterations=erode)
-            if eroded.any():
-                m = eroded
-        vv, uu = np.nonzero(m)
-        if len(uu) == 0:
+        pts = spread_points(mask, n, erode, rng)
+        if len(pts) == 0:
             raise ConfigError(f"{sample.source}: the mask of {name!r} is empty")
-        pix = np.stack([uu, vv], axis=1).astype(float)
-        if rng is None:
-            first = int(np.argmin(np.linalg.norm(pix - pix.mean(axis=0), axis=1)))
-        else:
-            first = int(rng.integers(len(pix)))
-        out[name] = _spread(pix, n, first)
+        out[name] = pts
     return out
 
 
