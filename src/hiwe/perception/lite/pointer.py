@@ -94,6 +94,28 @@ def region_points(prob: np.ndarray, n: int) -> np.ndarray:
     return pts if len(pts) >= n else spread_points(region, n, erode=0)
 
 
+def relevance_probs(net: Any, instruction: str) -> np.ndarray:
+    """(V,) probability that ``instruction`` asks for each of ``net``'s vocabulary names."""
+    import torch
+
+    with torch.no_grad():
+        return torch.sigmoid(net.relevance_logits([instruction]))[0].numpy()
+
+
+def heatmap_probs(net: Any, image: Any, instruction: str, names: list[str], size: tuple[int, int]) -> np.ndarray:
+    """(len(names), H, W) probability that each pixel of an (H, W) = ``size`` image is on each named object;
+    ``image`` is the network's input, a (1, 3, S, S) tensor in [0, 1] (:func:`hiwe.perception.lite.model.preprocess`
+    makes it from an RGB image)."""
+    import torch
+    import torch.nn.functional as F
+
+    with torch.no_grad():
+        feats = net.encode_image(image)
+        logits = net.heatmaps(feats.expand(len(names), -1, -1, -1), [instruction] * len(names), names)
+        up = F.interpolate(logits[:, None], size=size, mode="bilinear", align_corners=False)[:, 0]
+        return torch.sigmoid(up).numpy()
+
+
 class LitePointer:
     """The lite pointer (see the module docstring).
 
@@ -129,25 +151,13 @@ class LitePointer:
 
     def relevant(self, instruction: str) -> dict[str, float]:
         """Vocabulary name -> probability that ``instruction`` asks for it (all names, in vocabulary order)."""
-        import torch
-
-        with torch.no_grad():
-            p = torch.sigmoid(self.net.relevance_logits([instruction]))[0].numpy()
-        return {n: float(v) for n, v in zip(self.net.vocab, p)}
+        return {n: float(v) for n, v in zip(self.net.vocab, relevance_probs(self.net, instruction))}
 
     def heatmaps(self, rgb: np.ndarray, instruction: str, names: list[str]) -> np.ndarray:
         """(len(names), H, W) probability that each image pixel is on each named object (image size of ``rgb``)."""
-        import torch
-        import torch.nn.functional as F
-
         from hiwe.perception.lite.model import preprocess
 
-        h, w = rgb.shape[:2]
-        with torch.no_grad():
-            feats = self.net.encode_image(preprocess(rgb, self.net.config.image_size))
-            logits = self.net.heatmaps(feats.expand(len(names), -1, -1, -1), [instruction] * len(names), names)
-            up = F.interpolate(logits[:, None], size=(h, w), mode="bilinear", align_corners=False)[:, 0]
-        return torch.sigmoid(up).numpy()
+        return heatmap_probs(self.net, preprocess(rgb, self.net.config.image_size), instruction, names, rgb.shape[:2])
 
     def point(self, frame: CameraFrame, instruction: str) -> ObjectPoints2D:
         """Named points on ``frame`` for every object ``instruction`` asks for that is in view.

@@ -180,9 +180,8 @@ def evaluate(net, items: list[_Item], n_points: int = 5, threshold: float = 0.5)
     missed objects counting as wrong), ``relevance_accuracy`` (task samples whose asked-for set is exactly the
     targets), per category, and the number of samples."""
     import torch
-    import torch.nn.functional as F
 
-    from hiwe.perception.lite.pointer import region_points
+    from hiwe.perception.lite.pointer import heatmap_probs, region_points, relevance_probs
 
     net.eval()
     good = total = rel_ok = rel_n = 0
@@ -190,18 +189,14 @@ def evaluate(net, items: list[_Item], n_points: int = 5, threshold: float = 0.5)
     with torch.no_grad():
         for it in items:
             h, w = it.masks[0].shape
-            feats = net.encode_image(torch.from_numpy(it.image[None]).float() / 255.0)
             names = it.names
             if it.relevance:
-                p = torch.sigmoid(net.relevance_logits([it.instruction]))[0].numpy()
-                asked = {n for n, v in zip(net.vocab, p) if v >= threshold}
+                asked = {n for n, v in zip(net.vocab, relevance_probs(net, it.instruction)) if v >= threshold}
                 rel_ok += asked == set(it.names)
                 rel_n += 1
                 names = [n for n in it.names if n in asked]
-            logits = net.heatmaps(feats.expand(len(it.names), -1, -1, -1), [it.instruction] * len(it.names),
-                                  it.names)
-            probs = torch.sigmoid(F.interpolate(logits[:, None], size=(h, w), mode="bilinear",
-                                                align_corners=False)[:, 0]).numpy()
+            image = torch.from_numpy(it.image[None]).float() / 255.0
+            probs = heatmap_probs(net, image, it.instruction, it.names, (h, w))
             g = 0
             for n, prob, mask in zip(it.names, probs, it.masks):
                 if n not in names:
