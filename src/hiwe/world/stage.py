@@ -47,8 +47,6 @@ class WorldStage:
     def __init__(self, world: WorldModelConfig, sensors: SensorConfig) -> None:
         self.config, self.sensors = world, sensors
         self._model = None
-        self._noisy = False
-        self.refinements: dict = {}
         self._faults: EpisodeSensors | None = None
 
     def observe(self, world, instruction: str, seed: int, *, again: bool = False,
@@ -67,17 +65,16 @@ class WorldStage:
         obs = self._faults(world.observe(instruction))
         return usable_frames(obs, expected=world.cameras)
 
-    def _sensed(self, obs: Observation) -> Observation:
-        """What the sensor world reads of ``obs``: no segmentation, depth denoised where it is noisy (then
-        ``self._noisy`` is set: the collision world asks more points of a voxel), each camera's pose refined against
-        the robot's body (``self.refinements``: camera -> what was done)."""
-        sensed = without_segmentation(obs)
+    def _sensed(self, obs: Observation) -> tuple[Observation, bool]:
+        """What the sensor world reads of ``obs`` (no segmentation, depth denoised where it is noisy, each camera's
+        pose refined against the robot's body), and whether any frame was noisy (the collision world then asks more
+        points of a voxel)."""
+        sensed, noisy = without_segmentation(obs), False
         if self.config.denoise:
             sensed, noisy = denoise_observation(sensed, self.config.denoise_threshold)
-            self._noisy = self._noisy or noisy
         if self.config.refine_extrinsics:
-            sensed, self.refinements = refine_extrinsics(sensed, self._model.filter)
-        return sensed
+            sensed, _ = refine_extrinsics(sensed, self._model.filter)
+        return sensed, noisy
 
     def describe(self, world, obs: Observation, views: list[ObjectPoints2D], *, obstacles: bool, seed: int,
                  ) -> tuple[SceneDescription, Callable[[], PointCloud], object | None]:
@@ -95,8 +92,7 @@ class WorldStage:
 
         if self._model is None:
             self._model = SensorWorldModel(self.config)
-        self._noisy = False
-        sensed = self._sensed(obs)
+        sensed, noisy = self._sensed(obs)
         scene = lift_scene(sensed, views, Workspace(), obstacles=False)
         rng = np.random.default_rng([int(seed), _WORLD_SEED])
         perceived = self._model.build(sensed, {o.name: o.points for o in scene.objects}, rng)
@@ -106,10 +102,10 @@ class WorldStage:
         def reobserve(previous, moved):  # objects re-grown from where they were seen last or released
             again, _ = self.observe(world, obs.instruction, seed, again=True)
             seeds = {n: c.points for n, c in previous.scene.objects.items() if len(c)} | moved
-            return self._model.build(self._sensed(again), seeds, rng)
+            return self._model.build(self._sensed(again)[0], seeds, rng)
 
         motion = PerceivedScene(perceived, self._model.robot, voxel=self.config.voxel, margin=self.config.margin,
                                 reobserve=reobserve if self.config.reobserve else None,
-                                min_points=self.config.noisy_min_points if self._noisy else 1)
+                                min_points=self.config.noisy_min_points if noisy else 1)
         return scene, lambda: perceived.cloud, motion
 
