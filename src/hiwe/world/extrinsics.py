@@ -24,6 +24,9 @@ from scipy.spatial import cKDTree
 from hiwe.geometry.camera import deproject, transform_points
 from hiwe.types import CameraFrame, Observation
 
+#: pairs farther apart than this do not count in a residual, metres
+RESIDUAL_GATE = 0.01
+
 
 @dataclass(frozen=True)
 class Refinement:
@@ -59,12 +62,13 @@ def _kabsch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
 
 
 def trimmed_icp(src: np.ndarray, dst: np.ndarray, normals: np.ndarray, *, start: float = 0.03, end: float = 0.006,
-                iterations: int = 12, well_posed: float = 0.02) -> np.ndarray:
+                iterations: int = 12, well_posed: float = 0.02, tree: cKDTree | None = None) -> np.ndarray:
     """(4, 4) rigid transform taking (N, 3) ``src`` onto the surface sampled by (M, 3) ``dst`` with unit ``normals``
     (M, 3): point-to-plane ICP (small-angle linearisation, one 6 x 6 solve per iteration) on nearest-neighbour pairs
     closer than a gate shrinking from ``start`` to ``end`` metres. Directions of the 6 x 6 system whose eigenvalue is
-    under ``well_posed`` times the largest are left uncorrected (the surfaces do not constrain them)."""
-    tree = cKDTree(dst)
+    under ``well_posed`` times the largest are left uncorrected (the surfaces do not constrain them). ``tree``: a
+    KD-tree of ``dst`` already built."""
+    tree = tree if tree is not None else cKDTree(dst)
     T = np.eye(4)
     for gate in np.geomspace(start, end, iterations):
         moved = transform_points(T, src)
@@ -169,14 +173,7 @@ def refine_frame(frame: CameraFrame, robot_depth: np.ndarray, *, tolerance: floa
     observed = deproject(np.c_[u, v], d[v, u], K, T)
     if len(observed) > max_points:
         observed = observed[rng.choice(len(observed), max_points, replace=False)]
-    tree = cKDTree(model)
-    gate = 0.01
-    before = _residual(observed, tree, normals, gate)
-    if before < tolerance:
-        return frame, Refinement(False, before, before, points=len(observed), reason="already agrees")
-    E = trimmed_icp(observed, model, normals)
-    after = _residual(transform_points(E, observed), tree, normals, gate)
-    return _accept(frame, E, before, after, len(observed), max_shift, max_turn_deg)
+    return _register(frame, observed, model, normals, tolerance, max_shift, max_turn_deg)
 
 
 def refine_to_scene(frame: CameraFrame, scene: np.ndarray, normals: np.ndarray, *, tolerance: float = 0.0005,
@@ -192,12 +189,19 @@ def refine_to_scene(frame: CameraFrame, scene: np.ndarray, normals: np.ndarray, 
         return frame, Refinement(False, np.nan, np.nan, points=int(len(observed)), reason="too little overlap")
     if len(observed) > max_points:
         observed = observed[rng.choice(len(observed), max_points, replace=False)]
-    tree = cKDTree(scene)
-    before = _residual(observed, tree, normals, 0.01)
+    return _register(frame, observed, scene, normals, tolerance, max_shift, max_turn_deg)
+
+
+def _register(frame: CameraFrame, observed: np.ndarray, surface: np.ndarray, normals: np.ndarray, tolerance: float,
+              max_shift: float, max_turn_deg: float) -> tuple[CameraFrame, Refinement]:
+    """The frame's observed (N, 3) world points fitted to a (M, 3) ``surface`` with ``normals``: left alone when
+    their median residual is under ``tolerance``, else ICP and :func:`_accept`."""
+    tree = cKDTree(surface)
+    before = _residual(observed, tree, normals, RESIDUAL_GATE)
     if before < tolerance:
         return frame, Refinement(False, before, before, points=len(observed), reason="already agrees")
-    E = trimmed_icp(observed, scene, normals)
-    after = _residual(transform_points(E, observed), tree, normals, 0.01)
+    E = trimmed_icp(observed, surface, normals, tree=tree)
+    after = _residual(transform_points(E, observed), tree, normals, RESIDUAL_GATE)
     return _accept(frame, E, before, after, len(observed), max_shift, max_turn_deg)
 
 
