@@ -11,6 +11,7 @@ import pytest
 
 from hiwe.env import TaskEnv
 from hiwe.errors import ConfigError
+from hiwe.eval.config import episode_seed
 from hiwe.perception.lite import (
     HELDOUT_APPEARANCE,
     HELDOUT_INSTRUCTIONS,
@@ -168,6 +169,10 @@ def test_train_and_test_seeds_disjoint():
     train = {scene_seed("train", r, i) for r in range(3) for i in range(0, 100_000, 7)}
     test = {scene_seed("test", r, i) for r in range(3) for i in range(0, 100_000, 7)}
     assert not train & test and set(SPLIT_SEEDS) == {"train", "test"}
+    # nor do they meet the evaluation's episodes (Table 1: seed groups 0 .. 49, any episode index)
+    evaluation = {episode_seed(g, e) for g in range(50) for e in range(0, 10_000, 7)}
+    assert not (train | test) & evaluation
+    assert min(train | test) >= episode_seed(50, 0)
 
 
 def test_heldout_paraphrases_differ_from_task_instructions():

@@ -16,15 +16,22 @@ class PointingDataConfig:
     output_dir: str = "outputs/pointing_data"
     """where the splits are written (one directory each, with data.jsonl, images, masks, manifest.json)"""
     scenes: int = 40
-    """scenes per task in the train split (the test splits get a quarter each, at least 2)"""
+    """scenes per task in the train split"""
+    test_scenes: int = 0
+    """scenes per task in each test split (0: a quarter of --scenes, at least 2)"""
     image_size: int = 128
     """rendered image size, pixels"""
     version: str = "v1"
     """data version recorded in every manifest (and in checkpoints trained on it)"""
 
     def __post_init__(self) -> None:
-        if self.scenes < 1 or self.image_size < 32:
-            raise ConfigError(f"--scenes must be >= 1 and --image_size >= 32, got {self.scenes}, {self.image_size}")
+        if self.scenes < 1 or self.test_scenes < 0 or self.image_size < 32:
+            raise ConfigError(f"--scenes must be >= 1, --test_scenes >= 0 and --image_size >= 32, got {self.scenes}, "
+                              f"{self.test_scenes}, {self.image_size}")
+
+    def n_test_scenes(self) -> int:
+        """Scenes per task in each test split."""
+        return self.test_scenes or max(2, self.scenes // 4)
 
 
 def cmd_data_pointing(cfg: PointingDataConfig) -> int:
@@ -32,7 +39,7 @@ def cmd_data_pointing(cfg: PointingDataConfig) -> int:
     from hiwe.perception.lite.data import build_pointing_dataset
 
     out = build_pointing_dataset(cfg.output_dir, scenes_per_task=cfg.scenes, image_size=cfg.image_size,
-                                 version=cfg.version)
+                                 version=cfg.version, test_scenes_per_task=cfg.n_test_scenes())
     print(f"pointing dataset written to {out}")
     return 0
 

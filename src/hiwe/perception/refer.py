@@ -26,9 +26,11 @@ from hiwe.errors import ConfigError
 from hiwe.tasks.colors import COLORS
 from hiwe.types import CameraFrame
 
-#: First scene seed of each split (runs and scenes count up from here; the ranges never meet).
-SPLIT_SEEDS = {"train": 0, "test": 1_000_000}
-#: Scenes per run at most (run r uses seeds base + r * RUN_STRIDE + i).
+#: First scene seed of each split (runs and scenes count up from here; the ranges never meet). Both lie above the
+#: evaluation's episode seeds of seed groups 0 .. 49 (``hiwe.eval.config.episode_seed``: group * 10,000 + episode),
+#: so a pointer trained on generated scenes is never evaluated on one of them in a Table 1 run.
+SPLIT_SEEDS = {"train": 500_000, "test": 1_000_000}
+#: Scenes per run at most (run r uses seeds base + r * RUN_STRIDE + i; train runs 0 .. 4).
 RUN_STRIDE = 100_000
 CATEGORIES = ("name", "color", "position")
 
@@ -63,6 +65,9 @@ class ReferringSample:
         category: the expression's category (``name``, ``color``, ``position``; a split for RoboRefIt, the
             question category for Where2Place).
         source: where it came from ("put_block seed 1000003", a file path).
+        targets: for a question about several objects (a task instruction): object name -> (H, W) bool mask;
+            the sample is then scored per named object (:func:`hiwe.perception.benchmark.score_sample`), ``mask``
+            is their union and ``target`` the first. None: one object, ``mask``.
     """
 
     frame: CameraFrame
@@ -72,6 +77,7 @@ class ReferringSample:
     target: str
     category: str
     source: str
+    targets: dict[str, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)

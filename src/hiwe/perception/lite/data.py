@@ -301,7 +301,8 @@ def _settings(kwargs: dict) -> dict:
 
 
 def build_pointing_dataset(out_dir: str | Path, *, scenes_per_task: int, image_size: int, version: str,
-                           progress: bool = True, tasks: Sequence[str] | None = None, run: int = 0,
+                           test_scenes_per_task: int | None = None, progress: bool = True,
+                           tasks: Sequence[str] | None = None, run: int = 0,
                            splits: Sequence[str] | None = None, n_points: int = 5, min_area: int = MIN_AREA
                            ) -> dict[str, Path]:
     """Write the standard splits (:data:`POINTING_SPLITS`) as sub-directories of ``out_dir``, each a
@@ -311,7 +312,9 @@ def build_pointing_dataset(out_dir: str | Path, *, scenes_per_task: int, image_s
 
     Args:
         out_dir: the directory.
-        scenes_per_task: scenes of each task in each split.
+        scenes_per_task: scenes of each task in the ``train`` split (and in the test splits unless
+            ``test_scenes_per_task`` is given).
+        test_scenes_per_task: scenes of each task in each test split (default: ``scenes_per_task``).
         image_size: square image size, pixels.
         version: the data version recorded in every manifest.
         progress: a tqdm bar per group of splits that share their scenes.
@@ -341,11 +344,16 @@ def build_pointing_dataset(out_dir: str | Path, *, scenes_per_task: int, image_s
         groups.setdefault((POINTING_SPLITS[s]["split"], POINTING_SPLITS[s]["appearance"]), []).append(s)
     root = Path(out_dir)
     root.mkdir(parents=True, exist_ok=True)
+    n_test = scenes_per_task if test_scenes_per_task is None else test_scenes_per_task
+    if scenes_per_task < 1 or n_test < 1:
+        raise ConfigError(f"scenes per task must be >= 1, got {scenes_per_task} (train) and {n_test} (test)")
     index = {"format": "hiwe-pointing-splits", "data_version": str(version), "tasks": names,
-             "scenes_per_task": scenes_per_task, "image_size": image_size, "run": run, "min_area": min_area,
+             "scenes_per_task": scenes_per_task, "test_scenes_per_task": n_test, "image_size": image_size, "run": run,
+             "min_area": min_area,
              "splits": {}}
     out: dict[str, Path] = {}
     for (seeds, look), members in groups.items():
+        n_scenes = scenes_per_task if seeds == "train" else n_test
         stats = {m: Counter() for m in members}
         writers = {m: DatasetWriter(root / m, version=version, n_points=n_points) for m in members}
         opts = {}
@@ -356,9 +364,9 @@ def build_pointing_dataset(out_dir: str | Path, *, scenes_per_task: int, image_s
                        "refer": True, "exclude_heldout": exclude, "only_heldout": only,
                        "heldout_combos": HELDOUT_COMBOS, "min_area": min_area, "stats": stats[m]}
         try:
-            with tqdm(total=len(names) * scenes_per_task, desc=" + ".join(members), unit="scene",
+            with tqdm(total=len(names) * n_scenes, desc=" + ".join(members), unit="scene",
                       disable=not progress) as bar:
-                for sc in _scenes(names, seeds, scenes_per_task, run, image_size, look, "front"):
+                for sc in _scenes(names, seeds, n_scenes, run, image_size, look, "front"):
                     for m in members:
                         for sample in _scene_samples(sc, **opts[m]):
                             writers[m].add(sample)
@@ -369,7 +377,7 @@ def build_pointing_dataset(out_dir: str | Path, *, scenes_per_task: int, image_s
             raise
         for m in members:
             settings = _settings(POINTING_SPLITS[m])
-            extra = {"settings": settings, "tasks": names, "scenes_per_task": scenes_per_task,
+            extra = {"settings": settings, "tasks": names, "scenes_per_task": n_scenes,
                      "image_size": image_size, "run": run, "min_area": min_area, "stats": dict(stats[m])}
             writers[m].close(extra)
             index["splits"][m] = {"path": m, "settings": settings, "stats": dict(stats[m]),
