@@ -27,27 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 
 from _report import git_rev, machine, write_section  # noqa: E402
-from hiwe.perception.benchmark import format_table, run_benchmark, summarize  # noqa: E402
+from hiwe.perception.benchmark import ChancePointer, format_table, run_benchmark, summarize  # noqa: E402
 from hiwe.perception.cli import ORACLE_COLUMN  # noqa: E402
 from hiwe.perception.refer import generate  # noqa: E402
-from hiwe.types import ObjectPoints2D  # noqa: E402
-
-
-class ChancePointer:
-    """Uniform random points over the image (a floor for the metric); ``seed`` is advanced per run."""
-
-    name = "chance"
-
-    def __init__(self, n_points: int = 5, seed: int = 0) -> None:
-        self.n_points, self.seed = n_points, seed
-        self._rng, self._rng_seed = None, None
-
-    def point(self, frame, instruction):
-        if self._rng_seed != self.seed:
-            self._rng, self._rng_seed = np.random.default_rng(self.seed), self.seed
-        w, h = frame.size
-        pts = self._rng.uniform([0, 0], [w - 1, h - 1], size=(self.n_points, 2))
-        return ObjectPoints2D(frame.name, {"object": pts}, "chance")
 
 
 def main() -> None:

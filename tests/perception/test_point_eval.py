@@ -57,6 +57,42 @@ def test_scores_count_every_named_object_and_failures_score_zero():
     assert f.accuracy == 0.0 and f.error.startswith("PointParseError")
 
 
+def test_a_question_about_several_objects_is_scored_per_named_object():
+    from dataclasses import replace
+
+    a, b = np.zeros((10, 10), bool), np.zeros((10, 10), bool)
+    a[0:5, 0:5] = True
+    b[5:10, 5:10] = True
+    sample = replace(_sample(mask=a | b), targets={"block": a, "target": b})
+    inside_a, inside_b = np.array([[1.0, 1.0], [2.0, 2.0]]), np.array([[7.0, 7.0], [8.0, 8.0]])
+    assert score_sample(_Scripted({"block": inside_a, "target": inside_b}), sample).accuracy == 1.0
+    # names swapped: every point is inside the union, but under the wrong name
+    assert score_sample(_Scripted({"block": inside_b, "target": inside_a}), sample).accuracy == 0.0
+    assert score_sample(_Scripted({"block": inside_a}), sample).accuracy == 0.5  # target missed
+    invented = _Scripted({"block": inside_a, "target": inside_b, "lamp": inside_a})
+    assert score_sample(invented, sample).accuracy == pytest.approx(2 / 3)  # an invented object scores 0
+
+
+def test_point_eval_on_the_pointing_splits_beside_ceiling_and_floor(tmp_path):
+    from hiwe.perception.cli import CHANCE_COLUMN, ORACLE_COLUMN, PointEvalConfig, point_eval
+    from hiwe.perception.config import PointerConfig
+
+    cfg = PointEvalConfig(pointer=PointerConfig(backend="oracle"), dataset="pointing", split="test_phrasing",
+                          tasks=("put_block", "lamp_on"), scenes=1, runs=2, output_dir=str(tmp_path))
+    result = point_eval(cfg)
+    oracle, chance = result["summary"][ORACLE_COLUMN], result["summary"][CHANCE_COLUMN]
+    assert oracle["task"]["mean"] == 100.0 and oracle["all"]["mean"] == 100.0
+    assert chance["all"]["mean"] < 20.0 and {"task", "name", "position"} <= set(oracle)
+    assert "split test_phrasing" in result["dataset"] and "runs 1 .. 2" in result["dataset"]
+    from hiwe.perception.lite.data import HELDOUT_INSTRUCTIONS
+
+    task = [s for s in result["scores"][ORACLE_COLUMN][0] if s["category"] == "task"]
+    paraphrases = HELDOUT_INSTRUCTIONS["put_block"] + HELDOUT_INSTRUCTIONS["lamp_on"]
+    assert len(task) == 2 and all(s["expression"] in paraphrases for s in task)  # the held-out phrasings
+    with pytest.raises(ConfigError, match="--split must be test or one of"):
+        point_eval(PointEvalConfig(pointer=PointerConfig(backend="oracle"), dataset="pointing", split="train"))
+
+
 def test_summary_is_mean_and_sample_std_over_runs_per_category():
     def sc(cat, acc):
         return SampleScore(cat, acc, 1, None, 0.01, "", "", "")

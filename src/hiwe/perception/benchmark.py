@@ -3,7 +3,10 @@
 Metric (the paper's, RoboPoint's and Where2Place's): for one sample, the fraction of the predicted points that
 fall inside the target mask; a point outside the image is a miss, and so is every point of an answer that
 cannot be parsed or of a pointer that fails (the sample scores 0 and counts as failed). A score is the mean over
-samples, in percent. Points of every object the pointer names count (a referring expression names one).
+samples, in percent. Points of every object the pointer names count (a referring expression names one). A
+question about several objects (a task instruction, ``ReferringSample.targets``) is scored per object by name: each
+target scores the fraction of the points named after it inside its mask (0 when the answer does not name it), and
+the sample scores the mean over its targets and any extra object the answer names (each extra one scoring 0).
 
 Runs: the benchmark is run ``runs`` times (3, as in the paper) and reports the mean and the sample standard
 deviation over runs of each run's score, per category and over all samples. For the generated set every run has
@@ -80,10 +83,44 @@ def score_sample(pointer, sample: ReferringSample) -> SampleScore:
         return SampleScore(sample.category, 0.0, 0, f"{type(e).__name__}: {e}", time.perf_counter() - t0, "",
                            sample.expression, sample.source)
     dt = time.perf_counter() - t0
-    pts = [np.asarray(p, dtype=float).reshape(-1, 2) for p in ans.points.values()]
-    allp = np.concatenate(pts) if pts else np.zeros((0, 2))
-    return SampleScore(sample.category, point_accuracy(allp, sample.mask), len(allp), None, dt, ans.raw_text,
-                       sample.expression, sample.source)
+    pts = {n: np.asarray(p, dtype=float).reshape(-1, 2) for n, p in ans.points.items()}
+    n_points = sum(len(p) for p in pts.values())
+    if sample.targets is not None:
+        accs = [point_accuracy(pts[n], m) if n in pts else 0.0 for n, m in sample.targets.items()]
+        accs += [0.0 for n in pts if n not in sample.targets]
+        accuracy = float(np.mean(accs))
+    else:
+        allp = np.concatenate(list(pts.values())) if pts else np.zeros((0, 2))
+        accuracy = point_accuracy(allp, sample.mask)
+    return SampleScore(sample.category, accuracy, n_points, None, dt, ans.raw_text, sample.expression, sample.source)
+
+
+class ChancePointer:
+    """The metric's floor: uniform random points over the image, under the names it is told (the sample's target
+    names, set by the benchmark before each question, as the PRIVILEGED oracle is told its target), else
+    ``object``. ``seed`` is advanced per run by :func:`run_benchmark`."""
+
+    name = "chance"
+
+    def __init__(self, n_points: int = 5, seed: int = 0) -> None:
+        self.n_points, self.seed = n_points, seed
+        self.names: tuple[str, ...] = ("object",)
+        self._rng, self._rng_seed = None, None
+
+    def told(self, sample: ReferringSample) -> ChancePointer:
+        """Itself, answering under ``sample``'s target names (a factory for :func:`run_benchmark`)."""
+        self.names = tuple(sample.targets) if sample.targets is not None else ("object",)
+        return self
+
+    def point(self, frame, instruction: str):
+        """``n_points`` uniform random pixels per name (``ObjectPoints2D``)."""
+        from hiwe.types import ObjectPoints2D
+
+        if self._rng_seed != self.seed:
+            self._rng, self._rng_seed = np.random.default_rng(self.seed), self.seed
+        w, h = frame.size
+        pts = {n: self._rng.uniform([0, 0], [w - 1, h - 1], size=(self.n_points, 2)) for n in self.names}
+        return ObjectPoints2D(frame.name, pts, "chance")
 
 
 #: column name -> (sample -> the pointer to ask about it)

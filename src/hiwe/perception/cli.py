@@ -29,6 +29,7 @@ from hiwe.errors import ConfigError
 from hiwe.perception.config import PointerConfig
 
 ORACLE_COLUMN = "oracle (PRIVILEGED ceiling)"
+CHANCE_COLUMN = "random points (chance floor)"
 
 
 @dataclass(frozen=True)
@@ -36,13 +37,15 @@ class PointEvalConfig:
     """The point-accuracy benchmark: which pointer, on which data, how many runs."""
 
     pointer: PointerConfig = field(default_factory=PointerConfig)
-    dataset: Literal["generated", "roborefit", "where2place"] = "generated"
-    """generated (this project's referring set), roborefit or where2place"""
+    dataset: Literal["generated", "pointing", "roborefit", "where2place"] = "generated"
+    """generated (this project's referring set), pointing (the lite pointer's splits: task instructions and
+    referring expressions), roborefit or where2place"""
     path: str | None = None
-    """roborefit/where2place: the dataset directory"""
+    """roborefit/where2place: the dataset directory; pointing: a written dataset (hiwe data pointing) to read
+    instead of generating scenes"""
     split: str = "test"
-    """generated: train or test (held-out seeds and phrasings); roborefit: test (= testA,testB), testA, testB or
-    train"""
+    """generated: train or test (held-out seeds and phrasings); pointing: test_seeds (= test), test_phrasing,
+    test_combo or test_appearance; roborefit: test (= testA,testB), testA, testB or train"""
     tasks: tuple[str, ...] = ()
     """generated: tasks (empty = all)"""
     scenes: int = 10
@@ -53,6 +56,8 @@ class PointEvalConfig:
     """at most this many samples per run"""
     ceiling: bool = True
     """also score the PRIVILEGED oracle (ceiling column)"""
+    floor: bool = True
+    """also score uniform random points (chance floor column)"""
     output_dir: str = "outputs"
     """where the JSON results go (OUTPUT_DIR/point_eval/)"""
 
@@ -72,6 +77,8 @@ def _samples_fn(cfg: PointEvalConfig):
     def capped(it):
         return itertools.islice(it, limit) if limit is not None else it
 
+    if cfg.dataset == "pointing":
+        return _pointing_fn(cfg, capped)
     if cfg.dataset == "generated":
         from hiwe.perception.refer import SPLIT_SEEDS, generate
 
@@ -94,7 +101,50 @@ def _samples_fn(cfg: PointEvalConfig):
     return lambda r: capped(read_where2place(cfg.path))
 
 
+def pointing_split(cfg: PointEvalConfig) -> str:
+    """The lite pointer's test split ``cfg.split`` names (``test`` is ``test_seeds``)."""
+    from hiwe.perception.lite.data import POINTING_SPLITS
+
+    split = "test_seeds" if cfg.split == "test" else cfg.split
+    if split not in POINTING_SPLITS or split == "train":
+        tests = [s for s in POINTING_SPLITS if s != "train"]
+        raise ConfigError(f"pointing set: --split must be test or one of {', '.join(tests)}, got {cfg.split!r}")
+    return split
+
+
+#: Generated pointing runs start at this test-seed run: run 0 is the test split ``hiwe data pointing`` writes, whose
+#: test_seeds part picked the shipped lite checkpoint (validation), so point-eval never scores on it.
+POINTING_FIRST_RUN = 1
+
+
+def _pointing_fn(cfg: PointEvalConfig, capped):
+    from hiwe.perception.datasets import from_pointing
+    from hiwe.perception.lite.data import POINTING_SPLITS, generate_pointing
+    from hiwe.perception.lite.samples import read_dataset
+
+    split = pointing_split(cfg)
+    if cfg.path is not None:
+        root = Path(cfg.path).expanduser()
+        directory = root if (root / "manifest.json").is_file() else root / split
+        if not (directory / "manifest.json").is_file():
+            raise ConfigError(f"--path {cfg.path}: no pointing dataset there (neither {root}/manifest.json nor "
+                              f"{root / split}/manifest.json); write one with hiwe data pointing")
+        samples = read_dataset(directory)
+        return lambda r: capped(from_pointing(s) for s in samples)
+    kw = {k: v for k, v in POINTING_SPLITS[split].items()}
+    return lambda r: capped(from_pointing(s) for s in generate_pointing(
+        cfg.tasks or None, scenes=cfg.scenes, run=POINTING_FIRST_RUN + r, image_size=256, camera=cfg.pointer.camera,
+        **kw))
+
+
 def _describe(cfg: PointEvalConfig) -> str:
+    if cfg.dataset == "pointing":
+        from hiwe.tasks import TASKS
+
+        where = (f"read from {cfg.path}" if cfg.path is not None else
+                 f"{cfg.scenes} scenes per task per run (test seeds, runs {POINTING_FIRST_RUN} .. "
+                 f"{POINTING_FIRST_RUN + cfg.runs - 1}), 256 x 256, tasks {', '.join(cfg.tasks or TASKS.names())}")
+        return f"pointing set, split {pointing_split(cfg)}, {cfg.pointer.camera} camera, {where}"
     if cfg.dataset == "generated":
         from hiwe.tasks import TASKS
 
@@ -108,16 +158,17 @@ def _describe(cfg: PointEvalConfig) -> str:
 def point_eval(cfg: PointEvalConfig, *, progress: bool = False) -> dict:
     """Run the benchmark described by ``cfg``; returns the results (summary per column and per-sample scores)."""
     from hiwe.perception import POINTERS
-    from hiwe.perception.benchmark import run_benchmark, summarize
+    from hiwe.perception.benchmark import ChancePointer, run_benchmark, summarize
 
     samples = _samples_fn(cfg)
     oracles: dict[str, object] = {}
 
-    def oracle_for(s):  # PRIVILEGED: told the sample's target entity, points from its ground-truth mask
-        if s.target not in oracles:
-            oracles[s.target] = POINTERS.make("oracle", (s.target,), n_points=cfg.pointer.n_points,
-                                              erode=cfg.pointer.oracle.erode)
-        return oracles[s.target]
+    def oracle_for(s):  # PRIVILEGED: told the sample's target entities, points from their ground-truth masks
+        names = tuple(s.targets) if s.targets is not None else (s.target,)
+        if names not in oracles:
+            oracles[names] = POINTERS.make("oracle", names, n_points=cfg.pointer.n_points,
+                                           erode=cfg.pointer.oracle.erode)
+        return oracles[names]
 
     columns: dict = {}
     if cfg.pointer.backend != "oracle":
@@ -129,6 +180,8 @@ def point_eval(cfg: PointEvalConfig, *, progress: bool = False) -> dict:
         columns[label] = lambda s: pointer
     if cfg.pointer.backend == "oracle" or cfg.ceiling:
         columns[ORACLE_COLUMN] = oracle_for
+    if cfg.floor:
+        columns[CHANCE_COLUMN] = ChancePointer(cfg.pointer.n_points).told
     scores = run_benchmark(columns, samples, runs=cfg.runs, progress=progress)
     return {
         "config": to_dict(cfg),
@@ -144,7 +197,7 @@ def report_text(result: dict) -> str:
 
     cfg = result["config"]
     summaries = {c: {k: CategoryStats(**v) for k, v in s.items()} for c, s in result["summary"].items()}
-    model_cols = [c for c in summaries if c != ORACLE_COLUMN]
+    model_cols = [c for c in summaries if c not in (ORACLE_COLUMN, CHANCE_COLUMN)]
     lines = [
         "point accuracy: % of predicted points inside the target mask (points outside the image and failed "
         f"answers are misses), mean ± std over {cfg['runs']} run(s)",

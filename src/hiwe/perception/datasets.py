@@ -44,6 +44,29 @@ def image_frame(rgb: np.ndarray, mask: np.ndarray, name: str = "image") -> Camer
                        segmentation=seg, id_to_name={0: "target"})
 
 
+def from_pointing(sample, camera: str = "front") -> ReferringSample:
+    """A :class:`~hiwe.perception.lite.samples.PointingSample` as a benchmark sample: a referring sample (one
+    target, its expression) or a task instruction scored per named object (``targets``); the frame is the image
+    with NaN depth and nominal intrinsics, its segmentation (read only by the PRIVILEGED oracle) the answer masks."""
+    from hiwe.perception.lite.pointer import refer_expression
+
+    names = list(sample.targets)
+    h, w = sample.image.shape[:2]
+    seg = np.full((h, w), -1, np.int32)
+    for i, n in enumerate(names):
+        seg[sample.targets[n]] = i
+    K = np.array([[float(w), 0.0, (w - 1) / 2], [0.0, float(w), (h - 1) / 2], [0.0, 0.0, 1.0]])
+    frame = CameraFrame(name=camera, rgb=np.ascontiguousarray(sample.image, dtype=np.uint8),
+                        depth=np.full((h, w), np.nan, np.float32), K=K, T_world_camera=np.eye(4), segmentation=seg,
+                        id_to_name=dict(enumerate(names)))
+    union = np.any(np.stack([sample.targets[n] for n in names]), axis=0)
+    task = sample.kind == "task"
+    return ReferringSample(frame=frame, expression=sample.instruction if task else
+                           (refer_expression(sample.instruction) or sample.instruction),
+                           instruction=sample.instruction, mask=union, target=names[0], category=sample.category,
+                           source=sample.source, targets=dict(sample.targets) if task else None)
+
+
 def _read_rgb(path: Path) -> np.ndarray:
     from PIL import Image
 
