@@ -25,7 +25,7 @@ sysdeps:  ## install the offscreen-rendering libraries only when they are missin
 		$(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $(DEB_GL); \
 	fi
 
-demo: install  ## one simulated episode on the offline default (oracle pointer, rules planner, sensor-only world), video + picture
+demo: install  ## one simulated episode on the offline default (lite pointer, rules planner, sensor-only world), video + picture
 	$(BIN)/hiwe run --task pick_and_lift --seed 0 --output_dir outputs/demo
 
 lint: install

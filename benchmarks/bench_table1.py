@@ -1,10 +1,12 @@
 """The paper's Table 1 in structure: all 14 tasks, 3 seed groups x N episodes, beside the paper's HiWE row.
 
-    python benchmarks/bench_table1.py --episodes 10 --workers 2 --output outputs/table1 --write BENCHMARKS.md
+    python benchmarks/bench_table1.py --episodes 10 --workers 2 --output outputs/table1 --ceiling --write BENCHMARKS.md
 
 Runs (or, when OUTPUT/results.jsonl already holds them, resumes) ``hiwe eval --tasks all --seeds 3 --episodes N``
-with the offline default — pointer ``oracle`` (PRIVILEGED ground truth) and planner ``rules`` (scripted,
-non-LLM) — in MuJoCo re-creations of the tasks, then writes the section ``table1`` of BENCHMARKS.md. The paper's
+with the offline default — the lite pointer (trained here on the task scenes), the rules planner (scripted,
+non-LLM), the sensor-only world — in MuJoCo re-creations of the tasks; with ``--ceiling`` also the same run with the
+PRIVILEGED oracle pointer (ground-truth masks) into OUTPUT_oracle, as the row beside it; then writes the section
+``table1`` of BENCHMARKS.md. The paper's
 row is HiWE with a fine-tuned PointVLM and DeepSeek R1 in RLBench (CoppeliaSim): a different system in a
 different simulator, shown for the layout, not as a like-for-like comparison.
 """
@@ -41,17 +43,21 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--output", default="outputs/table1")
     ap.add_argument("--report-only", action="store_true", help="summarise OUTPUT without running episodes")
+    ap.add_argument("--ceiling", action="store_true", help="also run the PRIVILEGED oracle pointer (OUTPUT_oracle)")
     ap.add_argument("--write", help="BENCHMARKS.md to update (section 'table1')")
     a = ap.parse_args()
-    t0 = time.perf_counter()
-    if not a.report_only:
-        rc = hiwe_main(["eval", "--tasks", "all", "--seeds", str(a.seeds), "--episodes", str(a.episodes),
-                        "--workers", str(a.workers), "--output_dir", a.output])
-        if rc not in (0, 1):
-            return rc
-    wall = time.perf_counter() - t0
-    records = list(latest_by_key(read_records(results_path(a.output))).values())
-    s = summarize(records)
+    runs = [(a.output, [])] + ([(a.output + "_oracle", ["--pointer.backend", "oracle"])] if a.ceiling else [])
+    walls = []
+    for out, extra in runs:
+        t0 = time.perf_counter()
+        if not a.report_only:
+            rc = hiwe_main(["eval", "--tasks", "all", "--seeds", str(a.seeds), "--episodes", str(a.episodes),
+                            "--workers", str(a.workers), "--output_dir", out, *extra])
+            if rc not in (0, 1):
+                return rc
+        walls.append(time.perf_counter() - t0)
+    summaries = [summarize(list(latest_by_key(read_records(results_path(out))).values())) for out, _ in runs]
+    s = summaries[0]
     (h, label), = s.variants[:1]
     ours = {t: s.cells[(h, t)] for t in s.tasks}
     missing = [t for t in ORDER if t not in ours]
@@ -60,28 +66,37 @@ def main() -> int:
     paper_avg = sum(m for m, _ in PAPER_HIWE.values()) / len(PAPER_HIWE)
     row_paper = ("| HiWE, paper (PointVLM + DeepSeek R1, RLBench) | "
                  + " | ".join(f"{m:.2f}±{sd:.2f}" for m, sd in PAPER_HIWE.values()) + f" | {paper_avg:.2f} |")
-    row_ours = (f"| this repo: {label.removeprefix('HiWE: ')}, MuJoCo | "
-                + " | ".join(ours[t].text() if t in ours else "-" for t in ORDER) + f" | {s.average[h].text()} |")
+    def row(summary) -> str:
+        (key, name), = summary.variants[:1]
+        cells = {t: summary.cells[(key, t)] for t in summary.tasks}
+        return (f"| this repo: {name.removeprefix('HiWE: ')}, MuJoCo | "
+                + " | ".join(cells[t].text() if t in cells else "-" for t in ORDER)
+                + f" | {summary.average[key].text()} |")
+
+    row_ours = "\n".join(row(x) for x in summaries)
     low = min((ours[t].mean, t) for t in ours)
     n_ep = sum(c.n_episodes for c in ours.values())
     lines = [
         "## Table 1 layout: all 14 tasks (`benchmarks/bench_table1.py`)",
         "",
-        f"Command: `python benchmarks/bench_table1.py --episodes {a.episodes} --workers {a.workers} "
-        f"--write BENCHMARKS.md` (runs `hiwe eval --tasks all --seeds {a.seeds} --episodes {a.episodes}`; "
+        f"Command: `python benchmarks/bench_table1.py --episodes {a.episodes} --workers {a.workers}"
+        f"{' --ceiling' if a.ceiling else ''} --write BENCHMARKS.md` (runs `hiwe eval --tasks all --seeds {a.seeds} "
+        f"--episodes {a.episodes}`{', and again with --pointer.backend oracle' if a.ceiling else ''}; "
         f"commit {git_rev()}). Machine: {machine()}.",
         f"{n_ep} episodes; success %, mean ± sample std over {a.seeds} seed groups (seed group s, episode e runs "
         "episode seed s*10000+e); friction grasps.",
         "",
-        "The two rows are different systems: the paper's HiWE uses a fine-tuned PointVLM and DeepSeek R1 in "
-        "RLBench (CoppeliaSim); this repo's default replaces perception with PRIVILEGED ground-truth masks and "
-        "the language model with a scripted rule-based planner, in our MuJoCo re-creations of the tasks (its world "
-        "model is the one its row names). The paper's numbers are copied from its Table 1, not re-run.",
+        "The paper's row and ours are different systems: the paper's HiWE uses a fine-tuned PointVLM and DeepSeek "
+        "R1 in RLBench (CoppeliaSim); this repo's default points with the lite pointer (a 0.6 M-parameter network "
+        "trained here on generated scenes of these same tasks, so in-distribution, not zero-shot) and replaces the "
+        "language model with a scripted rule-based planner, in our MuJoCo re-creations of the tasks (its world "
+        "model is the one its row names); the oracle row, where present, points from PRIVILEGED ground-truth "
+        "masks: the ceiling of the pointing stage. The paper's numbers are copied from its Table 1, not re-run.",
         "",
         head, sep, row_paper, row_ours, "",
         f"Lowest task: {low[1]} at {low[0]:.1f}%." + (f" Missing tasks: {missing}." if missing else ""),
         "",
-        "Failures by stage (episodes):",
+        f"Failures by stage (episodes, {label.removeprefix('HiWE: ')}):",
         "",
         "| task | " + " | ".join(s.categories()) + " |",
         "|---" * (len(s.categories()) + 1) + "|",
@@ -91,7 +106,7 @@ def main() -> int:
             c = s.failures.get((h, t), {})
             lines.append(f"| {t} | " + " | ".join(str(c.get(k, 0)) for k in s.categories()) + " |")
     if not a.report_only:
-        lines += ["", f"Wall time of the run: {wall / 60:.1f} min."]
+        lines += ["", "Wall time: " + ", ".join(f"{out} {w / 60:.1f} min" for (out, _), w in zip(runs, walls)) + "."]
     body = "\n".join(lines)
     print(body)
     if a.write:

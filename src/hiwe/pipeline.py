@@ -84,7 +84,8 @@ class HiWEAgent:
     """Runs HiWE episodes in a :class:`~hiwe.env.TaskEnv`.
 
     Args:
-        config: the agent configuration (defaults: oracle pointer, rules planner — both offline).
+        config: the agent configuration (defaults: the lite pointer trained here, the rules planner, the
+            sensor-only world — all offline).
     """
 
     def __init__(self, config: AgentConfig | None = None) -> None:
@@ -144,7 +145,9 @@ class HiWEAgent:
         Returns:
             (result, artefacts): what each stage reached produced (the fields of stages not reached stay None).
         """
-        self.config.world.check_suite(getattr(env, "suite", "hiwe"))  # ConfigError before anything runs
+        suite = getattr(env, "suite", "hiwe")
+        self.config.world.check_suite(suite)  # ConfigError before anything runs
+        self.config.pointer.check_suite(suite)
         sampled = env.reset(seed)
         instruction = instruction or sampled
         rng = np.random.default_rng(seed)

@@ -110,3 +110,121 @@ def test_the_trained_pointer_answers_in_hiwes_format_and_refuses_unknown_instruc
     assert all(len(p) >= 3 for p in out.points.values()) and out.raw_text.startswith("{")
     with pytest.raises(PointingError, match="names nothing it knows"):
         pointer.point(frame, "recite a poem about the weather")
+
+
+# --- the shipped checkpoint (src/hiwe/perception/lite/weights/lite_pointer.pt) --------------------------------------
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    from hiwe.perception.lite.pointer import SHIPPED
+
+    return LitePointer(n_points=5), SHIPPED
+
+
+def test_the_shipped_checkpoint_reproduces_its_recorded_accuracy(shipped):
+    from hiwe.perception.lite.train import CHECK_SAMPLE, check_accuracy
+
+    pointer, path = shipped
+    made = pointer.meta["made_by"]
+    assert path.stat().st_size <= 25 * 2**20
+    assert made["command"].startswith("hiwe train pointer") and made["data_version"] and made["data_sha256"]
+    check = made["check"]
+    assert {k: check[k] for k in CHECK_SAMPLE} == CHECK_SAMPLE
+    got = check_accuracy(pointer.net)
+    assert not pointer.net.training  # scoring leaves the pointer's network in eval mode
+    assert got["samples"] == check["samples"] >= 50
+    assert got["point_accuracy"] == pytest.approx(check["point_accuracy"], abs=0.01)
+    assert got["point_accuracy"] >= 0.9  # unseen scenes, every task
+
+
+def _scene(task: str, seed: int):
+    from hiwe.env import TaskEnv
+    from hiwe.sim.world import WorldConfig
+
+    env = TaskEnv(task, WorldConfig(image_size=256, cameras=("front",)))
+    try:
+        instruction = env.reset(seed)
+        return env.world.render("front", segmentation=True), instruction, env.task.relevant_objects
+    finally:
+        env.close()
+
+
+def test_the_shipped_pointer_names_the_task_objects_with_points_inside_them(shipped):
+    pointer, _ = shipped
+    for task, seed in (("put_block", 1_000_777), ("open_jar", 1_000_778), ("take_umbrella", 1_000_779)):
+        frame, instruction, relevant = _scene(task, seed)
+        out = pointer.point(frame, instruction)
+        assert set(out.points) == set(relevant), (task, instruction, out.raw_text)
+        for name, pts in out.points.items():
+            mask = frame.mask(name)
+            inside = mask[np.rint(pts[:, 1]).astype(int), np.rint(pts[:, 0]).astype(int)]
+            assert len(pts) >= 3 and inside.mean() >= 0.6, (task, name, out.raw_text)
+
+
+def test_an_instruction_about_objects_not_in_the_scene_is_a_typed_error(shipped):
+    pointer, _ = shipped
+    frame, _, _ = _scene("put_block", 1_000_780)  # a block and a target; no umbrella, no wine
+    for instruction in ("take the umbrella out of the umbrella stand", "remove the cap from the wine bottle"):
+        with pytest.raises(PointingError, match="in view"):
+            pointer.point(frame, instruction)
+    with pytest.raises(PointingError, match="names nothing it knows"):
+        pointer.point(frame, "what is the capital of spain")
+
+
+def test_the_lite_pointer_is_the_default_and_refuses_other_suites():
+    from hiwe.perception.config import PointerConfig
+
+    assert PointerConfig().backend == "lite"
+    PointerConfig().check_suite("hiwe")
+    with pytest.raises(ConfigError, match="--pointer.backend oracle"):
+        PointerConfig().check_suite("robosuite")
+    PointerConfig(backend="oracle").check_suite("robosuite")
+
+
+def _write_roborefit(root, split: str, n: int, rng) -> None:
+    """A RoboRefIt-layout split of n 64 x 64 images, each with a red and a blue square; one expression per image."""
+    from PIL import Image
+
+    base = root / "final_dataset" / split
+    (base / "image").mkdir(parents=True)
+    (base / "mask").mkdir()
+    records = []
+    for i in range(n):
+        rgb = np.full((64, 64, 3), 90, np.uint8)
+        masks = {}
+        for color, value in (("red", (220, 30, 30)), ("blue", (30, 30, 220))):
+            while True:
+                y, x = rng.integers(0, 48, 2)
+                m = np.zeros((64, 64), bool)
+                m[y:y + 14, x:x + 14] = True
+                if not any((m & o).any() for o in masks.values()):
+                    break
+            masks[color] = m
+            rgb[m] = value
+        color = ("red", "blue")[i % 2]
+        Image.fromarray(rgb).save(base / "image" / f"{i}.png")
+        Image.fromarray(masks[color].astype(np.uint8) * 255).save(base / "mask" / f"{i}.png")
+        records.append({"text": f"the {color} box", "rgb_path": f"final_dataset\\{split}\\image\\{i}.png",
+                        "mask_path": f"final_dataset\\{split}\\mask\\{i}.png", "depth_path": ""})
+    (base / f"roborefit_{split}.json").write_text(json.dumps(records))
+
+
+def test_the_same_command_trains_on_a_roborefit_directory(tmp_path):
+    from hiwe.perception.datasets import image_frame
+
+    rng = np.random.default_rng(0)
+    _write_roborefit(tmp_path / "rr", "train", 80, rng)
+    _write_roborefit(tmp_path / "rr", "testA", 20, rng)
+    cfg = TrainPointerConfig(data=str(tmp_path / "rr"), data_format="roborefit", output_dir=str(tmp_path / "run"),
+                             steps=200, batch=16, image_size=64, width=8, val_every=100, progress=False, lr=3e-3)
+    report = train_pointer(cfg, command="test")
+    assert set(report["splits"]) == {"validation", "testA"} and report["vocab"] == []
+    assert report["splits"]["testA"]["point_accuracy"] >= 0.6, report["splits"]  # chance: 196 / 4096 = 0.05
+    pointer = LitePointer(tmp_path / "run" / "pointer.pt", n_points=3)
+    rgb = np.full((64, 64, 3), 90, np.uint8)
+    rgb[5:19, 40:54] = (220, 30, 30)
+    rgb[40:54, 8:22] = (30, 30, 220)
+    out = pointer.point(image_frame(rgb, np.zeros((64, 64), bool)), "the blue box")  # no task vocabulary
+    (name, pts), = out.points.items()
+    assert name == "the blue box" and np.all((pts[:, 1] >= 38) & (pts[:, 1] <= 55) & (pts[:, 0] <= 23)), pts

@@ -109,3 +109,21 @@ def test_the_guard_stops_the_privileged_simulator_world(monkeypatch):
             agent.run_episode(env, 0)
     finally:
         env.close()
+
+
+def test_the_default_agent_reads_no_ground_truth_at_all(monkeypatch):
+    """The offline default (lite pointer, rules planner, sensor-only world): nothing but the task's success check
+    reads the simulator's state, the pointer included; the renderer makes no segmentation."""
+    env = TaskEnv("put_block")
+    try:
+        _guarded_agent(env, (), "sensor", monkeypatch)  # installs the guards; its replay agent is not used
+        agent = HiWEAgent()
+        assert agent.config.pointer.backend == "lite" and agent.config.world.backend == "sensor"
+        ok = 0
+        for seed in (0, 1):
+            res, art = agent.run_episode(env, seed)
+            assert all(f.segmentation is None for f in art.observation.cameras.values())
+            ok += res.success
+        assert ok >= 1, res.failure_reason
+    finally:
+        env.close()

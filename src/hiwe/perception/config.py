@@ -1,10 +1,10 @@
 """The pointing stage's configuration: which pointer, on which cameras, and each backend's own options.
 
-``PointerConfig.backend`` names the pointer (``oracle``, ``qwen``, ``openai`` or a registered third-party name);
-each built-in backend's options live in their own section: ``--pointer.backend qwen --pointer.qwen.model DIR``,
-or in YAML ``pointer: {backend: qwen, qwen: {model: DIR}}``. The commands refuse a section set away from its
-defaults that no run selects (:func:`hiwe.config.check_sections`: a forgotten ``--pointer.backend`` never runs the
-oracle silently).
+``PointerConfig.backend`` names the pointer (``lite``, the default; ``oracle``, ``qwen``, ``openai`` or a registered
+third-party name); each built-in backend's options live in their own section: ``--pointer.backend qwen
+--pointer.qwen.model DIR``, or in YAML ``pointer: {backend: qwen, qwen: {model: DIR}}``. The commands refuse a
+section set away from its defaults that no run selects (:func:`hiwe.config.check_sections`: a forgotten
+``--pointer.backend`` never runs another pointer silently).
 """
 
 from __future__ import annotations
@@ -79,8 +79,9 @@ class LitePointerConfig:
     """checkpoint file written by hiwe train pointer (None: the one shipped with hiwe)"""
     threshold: float = 0.5
     """relevance probability above which an object counts as asked for"""
-    presence: float = 0.3
-    """heatmap peak probability below which an asked-for object counts as not in view"""
+    presence: float = 0.5
+    """heatmap peak probability below which an asked-for object counts as not in view (0.5 keeps every present
+    object of the test scenes: BENCHMARKS.md, section lite)"""
     threads: int = 0
     """torch CPU threads (0: torch's default)"""
 
@@ -93,9 +94,9 @@ class LitePointerConfig:
 class PointerConfig:
     """The pointing stage: which pointer, on which camera(s), and each built-in backend's options."""
 
-    backend: str = "oracle"
-    """pointer: oracle (PRIVILEGED ground truth), lite (small pointer trained here), qwen (local Qwen-VL), openai
-    (endpoint), or a registered name"""
+    backend: str = "lite"
+    """pointer: lite (the small pointer trained here on the task suite's scenes, the offline default), oracle
+    (PRIVILEGED ground truth, the ceiling), qwen (local Qwen-VL), openai (endpoint), or a registered name"""
     camera: str = "front"
     """camera to point on"""
     cameras: tuple[str, ...] = ()
@@ -113,6 +114,17 @@ class PointerConfig:
         if self.backend == "oracle" and self.n_points < 3:
             raise ConfigError(f"--pointer.n_points must be >= 3 for the oracle (PointVLM's minimum), got "
                               f"{self.n_points}")
+
+    def check_suite(self, suite: str) -> None:
+        """Refuse the lite pointer on a suite whose scenes it was not trained on (it is trained on HiWE's own
+        task scenes, ``hiwe data pointing``).
+
+        Raises:
+            ConfigError: naming the options that run that suite.
+        """
+        if self.backend == "lite" and suite != "hiwe":
+            raise ConfigError(f"the lite pointer is trained on HiWE's own task scenes, not suite {suite!r}'s; run it "
+                              f"with --pointer.backend oracle (PRIVILEGED) or a model pointer (qwen, openai)")
 
     def views(self) -> tuple[str, ...]:
         """The cameras pointed on, in order."""

@@ -3,15 +3,16 @@ name it knows, whether the instruction asks for it and where it is in the image.
 
 - **Text** (:class:`TextEncoder`): words and character trigrams of the lower-cased text hashed into
   ``text_buckets`` buckets, an embedding bag (mean), two linear layers. Trained from scratch on the generated
-  instructions (no pretrained encoder is available offline), so a paraphrase is understood through the words and
-  trigrams it shares with the training phrasings.
+  instructions (no pretrained encoder is available offline), with word dropout, so a paraphrase is understood
+  through the words and trigrams it shares with the training phrasings.
 - **Relevance**: from the instruction's embedding alone, one logit per name of the vocabulary (the answer names
   seen in training): which objects the answer must name. Multi-label (sigmoid).
 - **Where** (:class:`LitePointNet`): a 4-stage convolutional encoder (stride 8) of the image resized to
   ``image_size``, plus normalised pixel coordinates; the features are modulated (FiLM) by the embeddings of the
-  instruction and of the object's name, and a 1 x 1 head gives a heatmap of logits at 1/8 resolution per name.
+  instruction and of the object's name, and a 1 x 1 head gives a heatmap of logits per name, at 1/8 resolution
+  or (``stride=4``) after one decoder step that joins the FiLM-modulated stride-4 stage.
 
-Images: (B, 3, S, S) float in [0, 1]; heatmaps (B, S/8, S/8). Needs torch (``pip install -e '.[vlm]'``, which
+Images: (B, 3, S, S) float in [0, 1]; heatmaps (B, S/stride, S/stride). Needs torch (``pip install -e '.[vlm]'``, which
 ``make install`` does).
 """
 
@@ -42,15 +43,28 @@ class LiteNetConfig:
     """instruction and name embedding size"""
     text_buckets: int = 4096
     """hashed word / trigram buckets"""
+    stride: int = 8
+    """heatmap stride, pixels: 8 (the encoder's last stage) or 4 (one decoder step onto the stride-4 stage)"""
+
+    def __post_init__(self) -> None:
+        if self.stride not in (4, 8):
+            raise ValueError(f"stride must be 4 or 8, got {self.stride}")
+        if self.image_size % 8:
+            raise ValueError(f"image_size must be a multiple of 8, got {self.image_size}")
 
     def as_dict(self) -> dict:
         """Plain data (JSON)."""
         return asdict(self)
 
 
-def text_features(text: str, buckets: int) -> list[int]:
-    """Hashed bucket ids of ``text``'s words and its words' character trigrams (lower case, letters only)."""
-    words = re.findall(r"[a-z]+", text.lower())
+def _words(text: str) -> list[str]:
+    return re.findall(r"[a-z]+", text.lower())
+
+
+def text_features(text: str, buckets: int, words: list[str] | None = None) -> list[int]:
+    """Hashed bucket ids of ``text``'s words and its words' character trigrams (lower case, letters only);
+    ``words``: use these words instead of ``text``'s."""
+    words = _words(text) if words is None else words
     grams = [f"w:{w}" for w in words]
     for w in words:
         padded = f"<{w}>"
@@ -67,11 +81,19 @@ class TextEncoder(nn.Module):
         self.bag = nn.EmbeddingBag(buckets, dim, mode="mean")
         self.mlp = nn.Sequential(nn.Linear(dim, dim), nn.ReLU(), nn.Linear(dim, dim))
 
-    def forward(self, texts: list[str]):
+    def forward(self, texts: list[str], word_dropout: float = 0.0):
+        """(B, dim) embeddings; ``word_dropout``: in training, drop each word with this probability (one kept at
+        least), so that no single word carries an instruction."""
         ids, offsets = [], []
         for t in texts:
             offsets.append(len(ids))
-            ids += text_features(t, self.buckets)
+            words = _words(t)
+            if word_dropout > 0 and self.training and len(words) > 1:
+                keep = (torch.rand(len(words)) >= word_dropout).tolist()
+                if not any(keep):
+                    keep[int(torch.randint(len(words), (1,)))] = True
+                words = [w for w, k in zip(words, keep) if k]
+            ids += text_features(t, self.buckets, words)
         device = self.bag.weight.device
         return self.mlp(self.bag(torch.tensor(ids, device=device), torch.tensor(offsets, device=device)))
 
@@ -92,42 +114,61 @@ class LitePointNet(nn.Module):
     def __init__(self, vocab: list[str], config: LiteNetConfig | None = None) -> None:
         super().__init__()
         self.config = config or LiteNetConfig()
-        if self.config.image_size % 8:
-            raise ValueError(f"image_size must be a multiple of 8, got {self.config.image_size}")
         c, d = self.config.width, self.config.text_dim
         self.vocab = list(vocab)
         self.text = TextEncoder(self.config.text_buckets, d)
         self.relevance = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, len(self.vocab)))
-        self.encoder = nn.Sequential(_block(5, c, 2), _block(c, c, 2), _block(c, 2 * c, 2), _block(2 * c, 2 * c, 1))
-        self.film = nn.Linear(2 * d, 4 * c)  # (scale, shift) of the 2c feature channels
+        self.stem = nn.Sequential(_block(5, c, 2), _block(c, c, 2))  # stride 4
+        self.deep = nn.Sequential(_block(c, 2 * c, 2), _block(2 * c, 2 * c, 1))  # stride 8
+        self.film = nn.Linear(2 * d, 4 * c)  # (scale, shift) of the 2c deep channels
         self.context = nn.Sequential(nn.Conv2d(2 * c, 2 * c, 3, padding=2, dilation=2), nn.ReLU(),
                                      nn.Conv2d(2 * c, 2 * c, 3, padding=4, dilation=4), nn.ReLU())
-        self.head = nn.Conv2d(2 * c, 1, 1)
+        if self.config.stride == 4:
+            self.film_skip = nn.Linear(2 * d, 2 * c)  # (scale, shift) of the c stride-4 channels
+            self.up = nn.Sequential(nn.Conv2d(3 * c, c, 3, padding=1), nn.ReLU(), nn.Conv2d(c, c, 3, padding=1),
+                                    nn.ReLU())
+            self.head = nn.Conv2d(c, 1, 1)
+        else:
+            self.head = nn.Conv2d(2 * c, 1, 1)
 
     @property
     def grid(self) -> int:
         """Heatmap side, cells."""
-        return self.config.image_size // 8
+        return self.config.image_size // self.config.stride
 
-    def encode_image(self, images):
-        """(B, 3, S, S) in [0, 1] -> (B, 2c, S/8, S/8) features (pixel coordinates appended as 2 channels)."""
+    def encode_image(self, images) -> tuple:
+        """(B, 3, S, S) in [0, 1] -> image features: a tuple of (B, c, S/4, S/4) and (B, 2c, S/8, S/8) tensors
+        (pixel coordinates appended as 2 input channels). Index them with :func:`select_features`."""
         b, _, h, w = images.shape
         ys = torch.linspace(-1, 1, h, device=images.device).view(1, 1, h, 1).expand(b, 1, h, w)
         xs = torch.linspace(-1, 1, w, device=images.device).view(1, 1, 1, w).expand(b, 1, h, w)
-        return self.encoder(torch.cat([images * 2 - 1, xs, ys], dim=1))
+        skip = self.stem(torch.cat([images * 2 - 1, xs, ys], dim=1))
+        return skip, self.deep(skip)
 
-    def relevance_logits(self, instructions: list[str]):
+    def relevance_logits(self, instructions: list[str], word_dropout: float = 0.0):
         """(B, V) logits: does the instruction ask for each vocabulary name."""
-        return self.relevance(self.text(instructions))
+        return self.relevance(self.text(instructions, word_dropout))
 
-    def heatmaps(self, features, instructions: list[str], names: list[str]):
-        """(B, S/8, S/8) logits of where ``names[i]`` is in image i, for ``instructions[i]`` (features from
-        :meth:`encode_image`, one row per (image, name) pair)."""
-        cond = torch.cat([self.text(instructions), self.text(names)], dim=1)
+    def heatmaps(self, features: tuple, instructions: list[str], names: list[str], word_dropout: float = 0.0):
+        """(B, S/stride, S/stride) logits of where ``names[i]`` is in image i, for ``instructions[i]`` (features
+        from :meth:`encode_image`, one row per (image, name) pair)."""
+        skip, deep = features
+        cond = torch.cat([self.text(instructions, word_dropout), self.text(names)], dim=1)
         scale, shift = self.film(cond).chunk(2, dim=1)
-        x = features * (1 + scale[:, :, None, None]) + shift[:, :, None, None]
+        x = deep * (1 + scale[:, :, None, None]) + shift[:, :, None, None]
         x = x + self.context(x)
+        if self.config.stride == 4:
+            s2, b2 = self.film_skip(cond).chunk(2, dim=1)
+            skip = skip * (1 + s2[:, :, None, None]) + b2[:, :, None, None]
+            x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
+            x = self.up(torch.cat([x, skip], dim=1))
         return self.head(x)[:, 0]
+
+
+def select_features(features: tuple, rows) -> tuple:
+    """The rows ``rows`` (a list of image indices, repeats allowed) of :meth:`LitePointNet.encode_image`'s
+    features."""
+    return tuple(f[rows] for f in features)
 
 
 def preprocess(rgb: np.ndarray, size: int):

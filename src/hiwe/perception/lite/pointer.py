@@ -2,11 +2,12 @@
 
 It sees only the RGB image and the instruction. The instruction decides which objects of its vocabulary are
 asked for (relevance above ``threshold``); a referring question "Point at <expression>." asks for the one object
-the expression names, and the expression itself conditions the heatmap. The image decides where each one is: its
-heatmap, upsampled to the image; the pixels above half the peak form the object's region, and ``n_points`` points
-are spread over it. An object whose heatmap peak stays under ``presence`` is taken as not in view. It never reads
-task metadata, masks or simulator state. The answer is written in HiWE's ``{object: (x, y), ...}`` text and parsed
-back, like every pointer's.
+the expression names, and the expression itself conditions the heatmap (a pointer trained on referring data only,
+e.g. RoboRefIt, has no task vocabulary: every instruction is such an expression). The image decides where each one
+is: its heatmap, upsampled to the image; the connected pixels above half the peak form the object's region, and
+``n_points`` points are spread over its core (:func:`region_points`). An object whose heatmap peak stays under
+``presence`` is taken as not in view. It never reads task metadata, masks or simulator state. The answer is
+written in HiWE's ``{object: (x, y), ...}`` text and parsed back, like every pointer's.
 
 Checkpoints (:func:`save_checkpoint` / :func:`load_checkpoint`) are one ``torch.save`` file: the format name and
 version, the vocabulary, the network's sizes, its weights, and how it was made (command, data version, metrics).
@@ -85,12 +86,23 @@ def refer_expression(instruction: str) -> str | None:
     return m.group("expression") if m else None
 
 
-def region_points(prob: np.ndarray, n: int) -> np.ndarray:
-    """(n, 2) pixel points (u, v) spread over the region of an (H, W) probability map: the pixels at or above
-    half its peak (and above 0.5 when the peak is); fewer when the region is tiny, (0, 2) when it is empty."""
+def region_points(prob: np.ndarray, n: int, core: float = 0.5) -> np.ndarray:
+    """(n, 2) pixel points (u, v) spread over the core of an (H, W) probability map's region.
+
+    The region is the connected set of pixels at or above half the peak (and above 0.5 when the peak is) that
+    holds the peak; its core is the part at least ``core`` times the region's largest inner distance away from its
+    edge (a blurred heatmap's edge is where points miss the object). Fewer points when the region is tiny, (0, 2)
+    when it is empty."""
+    from scipy import ndimage
+
     peak = float(prob.max())
     region = prob >= (max(0.5, 0.5 * peak) if peak >= 0.5 else 0.5 * peak)
-    pts = spread_points(region, n, erode=1)
+    labels, _ = ndimage.label(region)
+    top = labels[np.unravel_index(int(np.argmax(prob)), prob.shape)]
+    if top:
+        region = labels == top
+    inner = ndimage.distance_transform_edt(region)
+    pts = spread_points(inner >= core * inner.max(), n, erode=0)
     return pts if len(pts) >= n else spread_points(region, n, erode=0)
 
 
@@ -109,9 +121,11 @@ def heatmap_probs(net: Any, image: Any, instruction: str, names: list[str], size
     import torch
     import torch.nn.functional as F
 
+    from hiwe.perception.lite.model import select_features
+
     with torch.no_grad():
-        feats = net.encode_image(image)
-        logits = net.heatmaps(feats.expand(len(names), -1, -1, -1), [instruction] * len(names), names)
+        feats = select_features(net.encode_image(image), [0] * len(names))
+        logits = net.heatmaps(feats, [instruction] * len(names), names)
         up = F.interpolate(logits[:, None], size=size, mode="bilinear", align_corners=False)[:, 0]
         return torch.sigmoid(up).numpy()
 
@@ -138,7 +152,7 @@ class LitePointer:
                    threads=lite.threads)
 
     def __init__(self, checkpoint: str | Path | None = None, *, n_points: int = 5, threshold: float = 0.5,
-                 presence: float = 0.3, threads: int = 0) -> None:
+                 presence: float = 0.5, threads: int = 0) -> None:
         if n_points < 3:
             raise ConfigError(f"the lite pointer answers at least 3 points per object, got n_points={n_points}")
         import torch
@@ -166,6 +180,8 @@ class LitePointer:
             PointingError: the instruction asks for nothing the pointer knows, or nothing asked for is in view.
         """
         expression = refer_expression(instruction)
+        if expression is None and not self.net.vocab:  # a referring-only pointer (trained on RoboRefIt, say)
+            expression = instruction.strip().rstrip(".")
         rel = {} if expression is not None else self.relevant(instruction)
         names = [expression] if expression is not None else [n for n, p in rel.items() if p >= self.threshold]
         if not names:

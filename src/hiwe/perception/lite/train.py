@@ -10,24 +10,34 @@ images), trains with a fixed seed, validates every ``val_every`` steps, and writ
 - ``history.jsonl`` (loss per logged step, validation accuracy), ``loss.png`` (the curves) and ``report.json`` /
   ``report.md`` (per-split point accuracy and relevance accuracy of the final ``pointer.pt``).
 
-Losses: relevance (multi-label BCE over the vocabulary, task samples only: a referring question names its object
-with its expression; plus off-task instructions, :data:`NEGATIVE_INSTRUCTIONS`, that ask for nothing) plus, per
-(image, object), BCE of the heatmap against the object's cell coverage and a spatial cross-entropy of its softmax
-against the coverage normalised to a distribution. Point accuracy = the fraction of answered points inside the
-object's mask; an object the answer misses counts its points as wrong.
+Losses: relevance (multi-label BCE summed over the vocabulary, on ``questions`` task instructions per step drawn
+from all training task samples, text only: a referring question names its object with its expression; plus
+off-task instructions, :data:`NEGATIVE_INSTRUCTIONS`, that ask for nothing) plus, per (image, object) of the batch,
+BCE of the heatmap against the object's cell coverage and a spatial cross-entropy of its softmax against the
+coverage normalised to a distribution. Training images are jittered (brightness, per-channel gain, gamma, offset,
+noise) and shifted by up to ``max_shift`` heatmap cells; instruction words are dropped with ``word_dropout``; a
+fraction ``absent`` of the task samples also asks another task's question about objects the scene lacks, whose
+heatmaps must stay empty. Point accuracy = the fraction of answered points inside the object's mask; an object the
+answer misses counts its points as wrong.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import re
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
 from hiwe.errors import ConfigError
+
+if TYPE_CHECKING:
+    from hiwe.perception.lite.samples import PointingSample
 
 #: Instructions that name no object of the task scenes: trained to ask for nothing, so that such an instruction gets
 #: a typed pointing error instead of invented points (the tests ask others).
@@ -48,7 +58,11 @@ class TrainPointerConfig:
     """``hiwe train pointer``: the lite pointer's training run."""
 
     data: str = "outputs/pointing_data"
-    """dataset directory (holding train/ and the test_* splits), or one split directory (train on it)"""
+    """dataset directory (holding train/ and the test_* splits), or one split directory (train on it); with
+    --data_format roborefit, a RoboRefIt directory"""
+    data_format: Literal["hiwe", "roborefit"] = "hiwe"
+    """hiwe (hiwe data pointing's format) or roborefit (real images: its train split trains, testA / testB
+    validate and are reported; a referring-only pointer, no task vocabulary)"""
     output_dir: str = "outputs/lite_pointer"
     """where checkpoints, history, plots and the report go"""
     steps: int = 3000
@@ -63,10 +77,21 @@ class TrainPointerConfig:
     """network input size, pixels (a multiple of 8)"""
     width: int = 32
     """channels of the network's first stage"""
+    stride: int = 4
+    """heatmap stride, pixels (4 or 8)"""
+    word_dropout: float = 0.2
+    """probability of dropping each instruction word in training"""
+    questions: int = 64
+    """task instructions per step for the relevance loss (text only)"""
+    max_shift: int = 2
+    """largest random shift of a training image, heatmap cells per axis"""
+    absent: float = 0.25
+    """fraction of task samples that also get another task's question about objects their scene lacks (empty
+    heatmaps)"""
     val_every: int = 250
     """steps between validations and checkpoints"""
-    val_samples: int = 300
-    """validation samples (from test_seeds, else 10 % of train)"""
+    val_samples: int = 600
+    """validation samples (drawn from test_seeds, else held out of train: at most 10 %)"""
     seed: int = 0
     """seed of the initialisation, batching and augmentation"""
     threads: int = 0
@@ -77,17 +102,25 @@ class TrainPointerConfig:
     """show a progress bar"""
     max_samples: int = 0
     """use at most this many training samples (0: all)"""
+    exclude_tasks: tuple[str, ...] = ()
+    """leave these tasks' scenes out of training and validation (leave-one-task-out: the task's own test figures
+    are then zero-shot)"""
     n_points: int = 5
     """points answered per object when scoring"""
 
     def __post_init__(self) -> None:
-        for name in ("steps", "batch", "val_every", "val_samples", "image_size", "width"):
+        for name in ("steps", "batch", "val_every", "val_samples", "image_size", "width", "questions"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name} must be >= 1, got {getattr(self, name)}")
         if self.image_size % 8:
             raise ConfigError(f"--image_size must be a multiple of 8, got {self.image_size}")
-        if not self.lr > 0 or self.weight_decay < 0 or self.seed < 0 or self.threads < 0 or self.max_samples < 0:
-            raise ConfigError("--lr must be > 0; --weight_decay, --seed, --threads, --max_samples >= 0")
+        if self.stride not in (4, 8) or not 0 <= self.word_dropout < 1:
+            raise ConfigError(f"--stride must be 4 or 8 and --word_dropout in [0, 1), got {self.stride}, "
+                              f"{self.word_dropout}")
+        if (not self.lr > 0 or self.weight_decay < 0 or self.seed < 0 or self.threads < 0 or self.max_samples < 0
+                or self.max_shift < 0 or not 0 <= self.absent <= 1):
+            raise ConfigError("--lr must be > 0; --weight_decay, --seed, --threads, --max_samples, --max_shift >= 0; "
+                              "--absent in [0, 1]")
 
 
 @dataclass
@@ -102,16 +135,22 @@ class _Item:
     relevance: bool
     tags: dict = field(default_factory=dict)
     category: str = ""
+    task: str = ""
 
 
-def _items(samples: list, image_size: int) -> list[_Item]:
+def sample_task(sample) -> str:
+    """The task whose scene a generated sample shows (the first word of its ``source``)."""
+    return sample.source.split(" ", 1)[0]
+
+
+def _items(samples: list, image_size: int, stride: int) -> list[_Item]:
     import torch
     import torch.nn.functional as F
 
     from hiwe.perception.lite.model import mask_target
     from hiwe.perception.lite.pointer import refer_expression
 
-    grid = image_size // 8
+    grid = image_size // stride
     out = []
     for s in samples:
         img = torch.from_numpy(np.array(s.image)).permute(2, 0, 1)[None].float()
@@ -121,8 +160,37 @@ def _items(samples: list, image_size: int) -> list[_Item]:
         masks = list(s.targets.values())[: len(names)]
         out.append(_Item(img.round().clamp(0, 255).to(torch.uint8).numpy(), s.instruction, names,
                          [mask_target(m, grid).numpy() for m in masks], [np.asarray(m, bool) for m in masks],
-                         relevance=expression is None, tags=dict(s.tags), category=s.category))
+                         relevance=expression is None, tags=dict(s.tags), category=s.category,
+                         task=sample_task(s)))
     return out
+
+
+def from_referring(sample) -> PointingSample:
+    """A referring sample (:class:`~hiwe.perception.refer.ReferringSample`, e.g. RoboRefIt's) as a ``refer``
+    pointing sample: "Point at <expression>." with the expression (``:;{}()`` dropped) as its one target."""
+    from hiwe.perception.lite.samples import PointingSample
+
+    name = re.sub(r"[:;{}()]", " ", sample.expression)
+    name = " ".join(name.split()) or "object"
+    return PointingSample(image=np.asarray(sample.frame.rgb), instruction=f"Point at {name}.",
+                          targets={name: np.asarray(sample.mask, bool)}, kind="refer", category=sample.category,
+                          source=sample.source)
+
+
+def _roborefit_sets(path: str):
+    """(train samples loader, split name -> loader, manifest-like facts, validation split) of a RoboRefIt
+    directory: ``train`` for training, ``testA`` / ``testB`` (those present) for validation and the report."""
+    from hiwe.perception.datasets import ROBOREFIT_SPLITS, _roborefit_root, read_roborefit
+
+    root = _roborefit_root(Path(path).expanduser())  # ConfigError when it holds no split
+    have = [s for s in ROBOREFIT_SPLITS if (root / s / f"roborefit_{s}.json").is_file()]
+    if "train" not in have:
+        raise ConfigError(f"{path}: RoboRefIt has no train split here ({root}/train/roborefit_train.json)")
+    load = lambda split: [from_referring(r) for r in read_roborefit(path, (split,))]  # noqa: E731
+    sets = {s: (lambda s=s: load(s)) for s in have if s != "train"}
+    digest = hashlib.sha256((root / "train" / "roborefit_train.json").read_bytes()).hexdigest()
+    return (lambda: load("train")), sets, {"data_version": "roborefit", "sha256": digest}, \
+        next(iter(sets), "")
 
 
 def _split_dirs(data: Path) -> tuple[Path, dict[str, Path]]:
@@ -136,42 +204,98 @@ def _split_dirs(data: Path) -> tuple[Path, dict[str, Path]]:
     return train, {s: data / s for s in EVAL_SPLITS if (data / s / "manifest.json").is_file()}
 
 
-def _batch(net, items: list[_Item], rng: np.random.Generator, *, augment: bool):
-    """Loss of one batch: (total, relevance part, heatmap part) tensors."""
+def _shift(x, dy: int, dx: int):
+    """``x`` (..., H, W) moved by (dy, dx) pixels, zeros shifted in."""
+    import torch.nn.functional as F
+
+    h, w = x.shape[-2:]
+    pad = (max(dx, 0), max(-dx, 0), max(dy, 0), max(-dy, 0))
+    return F.pad(x, pad)[..., max(-dy, 0):max(-dy, 0) + h, max(-dx, 0):max(-dx, 0) + w]
+
+
+def _augment(imgs, covers: list, rows: list[int], rng: np.random.Generator, stride: int, max_shift: int):
+    """Photometric jitter (brightness, per-channel gain, gamma, offset, pixel noise: what a real camera and room
+    vary) of the (B, 3, S, S) images, and a random shift of each image by whole heatmap cells (camera placement),
+    applied to its rows' coverage targets too. Returns (images, coverage list)."""
+    import torch
+
+    b = imgs.shape[0]
+    gain = rng.uniform(0.65, 1.35, (b, 1, 1, 1)) * rng.uniform(0.9, 1.1, (b, 3, 1, 1))
+    gamma = torch.from_numpy(rng.uniform(0.75, 1.35, (b, 1, 1, 1))).float()
+    bias = torch.from_numpy(rng.uniform(-0.06, 0.06, (b, 1, 1, 1))).float()
+    imgs = (imgs.clamp_min(1e-4) ** gamma * torch.from_numpy(gain).float() + bias
+            + torch.randn(imgs.shape) * rng.uniform(0.0, 0.03)).clamp(0, 1)
+    if max_shift <= 0:
+        return imgs, covers
+    cells = rng.integers(-max_shift, max_shift + 1, (b, 2))
+    out = imgs.clone()
+    for i, (cy, cx) in enumerate(cells):
+        out[i] = _shift(imgs[i], int(cy) * stride, int(cx) * stride)
+    covers = [_shift(torch.from_numpy(c), int(cells[r][0]), int(cells[r][1])).numpy() for c, r in zip(covers, rows)]
+    return out, covers
+
+
+def _batch(net, items: list[_Item], rng: np.random.Generator, *, augment: bool, word_dropout: float = 0.0,
+           questions: list[tuple[str, tuple[str, ...], str]] = (), n_questions: int = 0, max_shift: int = 0,
+           absent: float = 0.0):
+    """Loss of one batch: (total, relevance part, heatmap part) tensors.
+
+    The heatmap part is over ``items``, plus, for a fraction ``absent`` of its task items, another task's question
+    whose objects that scene does not hold (its heatmaps trained to stay empty: an absent object is then reported
+    as not in view instead of pointed at). The relevance part is over ``n_questions`` task instructions drawn from
+    ``questions`` ((instruction, answer names, task) triples; text only, so cheap) plus an eighth as many
+    :data:`NEGATIVE_INSTRUCTIONS`, which ask for nothing (the batch's own task items when ``questions`` is
+    empty)."""
     import torch
     import torch.nn.functional as F
 
+    from hiwe.perception.lite.model import select_features
+
     imgs = torch.from_numpy(np.stack([it.image for it in items])).float() / 255.0
-    if augment:  # brightness / contrast jitter and pixel noise (what a real camera varies)
-        b = len(items)
-        gain = torch.from_numpy(rng.uniform(0.8, 1.2, (b, 1, 1, 1))).float()
-        bias = torch.from_numpy(rng.uniform(-0.08, 0.08, (b, 1, 1, 1))).float()
-        imgs = (imgs * gain + bias + torch.randn(imgs.shape) * 0.02).clamp(0, 1)
-    feats = net.encode_image(imgs)
     rows, instr, names, cover = [], [], [], []
+    task_names: dict[str, set[str]] = {}
+    for _, answer, task in questions:
+        task_names.setdefault(task, set()).update(answer)
     for i, it in enumerate(items):
         for n, c in zip(it.names, it.coverage):
             rows.append(i)
             instr.append(it.instruction)
             names.append(n)
             cover.append(c)
-    logits = net.heatmaps(feats[rows], instr, names)
+        if it.relevance and questions and rng.random() < absent:
+            here = task_names.get(it.task, set(it.names))
+            other = [q for q in (questions[int(k)] for k in rng.integers(0, len(questions), 8))
+                     if q[2] != it.task and not set(q[1]) & here]
+            if other:
+                for n in other[0][1]:
+                    rows.append(i)
+                    instr.append(other[0][0])
+                    names.append(n)
+                    cover.append(np.zeros_like(it.coverage[0]))
+    if augment:
+        imgs, cover = _augment(imgs, cover, rows, rng, net.config.stride, max_shift)
+    feats = net.encode_image(imgs)
+    logits = net.heatmaps(select_features(feats, rows), instr, names, word_dropout)
     target = torch.from_numpy(np.stack(cover)).float()
     bce = F.binary_cross_entropy_with_logits(logits, target, pos_weight=torch.tensor(4.0))
     dist = target.flatten(1) / target.flatten(1).sum(dim=1, keepdim=True).clamp_min(1e-6)
     spatial = -(dist * F.log_softmax(logits.flatten(1), dim=1)).sum(dim=1).mean()
     heat = bce + 0.2 * spatial
-    rel_items = [it for it in items if it.relevance]
+    if questions:
+        asked = [questions[int(i)][:2] for i in rng.integers(0, len(questions), max(1, n_questions))]
+    else:
+        asked = [(it.instruction, tuple(it.names)) for it in items if it.relevance]
     negatives = [NEGATIVE_INSTRUCTIONS[int(i)] for i in rng.integers(0, len(NEGATIVE_INSTRUCTIONS),
-                                                                        max(1, len(items) // 8))]
+                                                                        max(1, len(asked) // 8))]
     index = {n: k for k, n in enumerate(net.vocab)}
-    y = torch.zeros(len(rel_items) + len(negatives), len(net.vocab))  # negatives ask for nothing
-    for r, it in enumerate(rel_items):
-        for n in it.names:
+    y = torch.zeros(len(asked) + len(negatives), len(net.vocab))  # negatives ask for nothing
+    for r, (_, answer) in enumerate(asked):
+        for n in answer:
             if n in index:
                 y[r, index[n]] = 1.0
-    texts = [it.instruction for it in rel_items] + negatives
-    rel = F.binary_cross_entropy_with_logits(net.relevance_logits(texts), y)
+    texts = [q for q, _ in asked] + negatives
+    logit = net.relevance_logits(texts, word_dropout)  # summed over names: each name's error counts in full
+    rel = F.binary_cross_entropy_with_logits(logit, y, reduction="sum") / len(texts)
     return heat + rel, rel, heat
 
 
@@ -183,6 +307,7 @@ def evaluate(net, items: list[_Item], n_points: int = 5, threshold: float = 0.5)
 
     from hiwe.perception.lite.pointer import heatmap_probs, region_points, relevance_probs
 
+    was_training = net.training
     net.eval()
     good = total = rel_ok = rel_n = 0
     per_cat: dict[str, list[int]] = {}
@@ -210,7 +335,7 @@ def evaluate(net, items: list[_Item], n_points: int = 5, threshold: float = 0.5)
             good, total = good + g, total + t
             c = per_cat.setdefault(it.category, [0, 0])
             c[0], c[1] = c[0] + g, c[1] + t
-    net.train()
+    net.train(was_training)  # a pointer's network stays in eval mode
     return {"point_accuracy": good / max(total, 1), "relevance_accuracy": rel_ok / rel_n if rel_n else None,
             "samples": len(items), "per_category": {k: v[0] / max(v[1], 1) for k, v in sorted(per_cat.items())}}
 
@@ -251,33 +376,43 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
 
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    train_dir, eval_dirs = _split_dirs(Path(cfg.data))  # before anything is written
+    if cfg.data_format == "roborefit":  # before anything is written
+        train_samples, eval_sets, manifest, val_split = _roborefit_sets(cfg.data)
+    else:
+        train_dir, eval_dirs = _split_dirs(Path(cfg.data))
+        manifest = read_manifest(train_dir)
+        train_samples = lambda: read_dataset(train_dir)  # noqa: E731
+        eval_sets = {name: (lambda d=d: read_dataset(d)) for name, d in eval_dirs.items()}
+        val_split = "test_seeds"
     out = Path(cfg.output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    manifest = read_manifest(train_dir)
-    samples = read_dataset(train_dir)
+    samples = [s for s in train_samples() if sample_task(s) not in cfg.exclude_tasks]
     if cfg.max_samples:
         samples = samples[: cfg.max_samples]
     if not samples:
-        raise ConfigError(f"{train_dir}: the training split holds no usable sample")
+        raise ConfigError(f"{cfg.data}: the training split holds no usable sample")
     t0 = time.perf_counter()
-    items = _items(samples, cfg.image_size)
+    items = _items(samples, cfg.image_size, cfg.stride)
     rng = np.random.default_rng(cfg.seed)
-    if "test_seeds" in eval_dirs:
-        val_items = _items(read_dataset(eval_dirs["test_seeds"])[: cfg.val_samples], cfg.image_size)
+    if val_split in eval_sets:
+        pool = [s for s in eval_sets[val_split]() if sample_task(s) not in cfg.exclude_tasks]
+        pick = np.random.default_rng([cfg.seed, 1]).permutation(len(pool))[: cfg.val_samples]
+        val_items = _items([pool[i] for i in sorted(pick)], cfg.image_size, cfg.stride)
     else:  # hold out 10 % of train
         order = rng.permutation(len(items))
         k = max(1, min(cfg.val_samples, len(items) // 10))
         val_items = [items[i] for i in order[:k]]
         items = [items[i] for i in order[k:]]
     vocab = sorted({n for it in items if it.relevance for n in it.names})
+    questions = [(it.instruction, tuple(it.names), it.task) for it in items if it.relevance]
     torch.manual_seed(cfg.seed)
-    net = LitePointNet(vocab, LiteNetConfig(image_size=cfg.image_size, width=cfg.width))
+    net = LitePointNet(vocab, LiteNetConfig(image_size=cfg.image_size, width=cfg.width, stride=cfg.stride))
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(s, cfg.steps) / cfg.steps)))
-    made_by = {"command": command, "data": str(Path(cfg.data)), "data_version": manifest.get("data_version"),
-               "data_sha256": manifest.get("sha256"), "config": asdict(cfg), "train_samples": len(items)}
+    made_by = {"command": command, "commands": [command], "data": str(Path(cfg.data)),
+               "data_version": manifest.get("data_version"), "data_sha256": manifest.get("sha256"),
+               "config": asdict(cfg), "train_samples": len(items)}
     history: list[dict] = []
     step, best = 0, -1.0
     last = out / "last.pt"
@@ -286,6 +421,8 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
         if blob.get("vocab") != vocab or blob.get("made_by", {}).get("data_sha256") != manifest.get("sha256"):
             raise ConfigError(f"{last} was trained on other data or another vocabulary; use another --output_dir "
                               f"or --resume False")
+        before = blob.get("made_by", {})
+        made_by["commands"] = [*before.get("commands", [before.get("command", "")]), command]  # every leg of the run
         net.load_state_dict(blob["state_dict"])
         opt.load_state_dict(blob["optimizer"])
         sched.load_state_dict(blob["scheduler"])
@@ -297,7 +434,8 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
     bar = tqdm(total=cfg.steps, initial=step, desc="train pointer", disable=not cfg.progress, unit="step")
     while step < cfg.steps:
         batch = [items[i] for i in rng.integers(0, len(items), cfg.batch)]
-        loss, rel, heat = _batch(net, batch, rng, augment=True)
+        loss, rel, heat = _batch(net, batch, rng, augment=True, word_dropout=cfg.word_dropout, questions=questions,
+                                 n_questions=cfg.questions, max_shift=cfg.max_shift, absent=cfg.absent)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -328,8 +466,8 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
     final, _ = load_checkpoint(out / "pointer.pt")
     report = {"train_wall_s": round(time.perf_counter() - t0, 1), "steps": step, "vocab": vocab,
               "made_by": made_by, "splits": {"validation": evaluate(final, val_items, cfg.n_points)}}
-    for name, d in eval_dirs.items():
-        report["splits"][name] = evaluate(final, _items(read_dataset(d), cfg.image_size), cfg.n_points)
+    for name, load in eval_sets.items():
+        report["splits"][name] = evaluate(final, _items(load(), cfg.image_size, cfg.stride), cfg.n_points)
     (out / "report.json").write_text(json.dumps(report, indent=2))
     lines = ["| split | samples | point accuracy | relevance accuracy |", "|---|---|---|---|"]
     for name, s in report["splits"].items():
@@ -337,3 +475,43 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
         lines.append(f"| {name} | {s['samples']} | {s['point_accuracy']:.3f} | {rel} |")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return report
+
+
+#: The fixed sample a shipped checkpoint records its accuracy on, and the tests score it on again: one scene per
+#: task of the ``test_seeds`` split at test-seed run 9 (never a training, validation or ``hiwe point-eval`` run),
+#: rendered at 256 x 256.
+CHECK_SAMPLE = {"split": "test_seeds", "run": 9, "scenes": 1, "image_size": 256}
+
+
+def check_samples(spec: dict | None = None) -> list:
+    """The samples of ``spec`` (default :data:`CHECK_SAMPLE`), generated (deterministic)."""
+    from hiwe.perception.lite.data import POINTING_SPLITS, generate_pointing
+
+    spec = dict(CHECK_SAMPLE if spec is None else spec)
+    return list(generate_pointing(None, scenes=spec["scenes"], run=spec["run"], image_size=spec["image_size"],
+                                  **POINTING_SPLITS[spec["split"]]))
+
+
+def check_accuracy(net, spec: dict | None = None, n_points: int = 5) -> dict:
+    """:func:`evaluate`'s scores of ``net`` on the samples of ``spec`` (default :data:`CHECK_SAMPLE`)."""
+    items = _items(check_samples(spec), net.config.image_size, net.config.stride)
+    return evaluate(net, items, n_points)
+
+
+def ship_checkpoint(src: str | Path, dst: str | Path | None = None) -> dict:
+    """Copy the trained checkpoint ``src`` to ``dst`` (default: the package's
+    :data:`~hiwe.perception.lite.pointer.SHIPPED`), recording in its ``made_by`` the accuracy on
+    :data:`CHECK_SAMPLE` (``check``) and the training report (``report``: ``src``'s directory's ``report.json``,
+    when there); writes the same ``made_by`` beside it as JSON (``lite_pointer.json``). Returns that ``made_by``."""
+    from hiwe.perception.lite.pointer import SHIPPED, load_checkpoint, save_checkpoint
+
+    dst = Path(dst) if dst is not None else SHIPPED
+    net, blob = load_checkpoint(src)
+    made_by = dict(blob["made_by"])
+    report = Path(src).parent / "report.json"
+    if report.is_file():
+        made_by["report"] = {k: v for k, v in json.loads(report.read_text()).items() if k != "made_by"}
+    made_by["check"] = {**CHECK_SAMPLE, **check_accuracy(net)}
+    save_checkpoint(dst, net, made_by=made_by)
+    dst.with_suffix(".json").write_text(json.dumps(made_by, indent=2, default=str) + "\n")
+    return made_by
