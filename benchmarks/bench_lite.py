@@ -183,7 +183,8 @@ def main() -> int:
         f"Checkpoint `{path.name}`: {path.stat().st_size / 2**20:.2f} MiB, {params / 1e6:.2f} M parameters, "
         f"{len(net.vocab)} object names; made by `{made.get('command') or '?'}` on data version "
         f"{made.get('data_version')} ({made.get('train_samples')} training samples), step {made.get('step')}, "
-        f"training wall time {report.get('train_wall_s', float('nan')) / 60:.1f} min on this machine (2 threads). "
+        f"training wall time {report.get('train_wall_s', float('nan')) / 60:.1f} min on this machine (2 threads"
+        f"{'' if 'leg_wall_s' in report else '; the last of ' + str(len(made.get('commands', [1]))) + ' legs only'}). "
         "Recorded check accuracy (fixed sample, re-scored by the tests): "
         f"{check.get('point_accuracy', float('nan')):.3f} over {check.get('samples')} samples.",
         "",

@@ -414,7 +414,7 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
                "data_version": manifest.get("data_version"), "data_sha256": manifest.get("sha256"),
                "config": asdict(cfg), "train_samples": len(items)}
     history: list[dict] = []
-    step, best = 0, -1.0
+    step, best, spent = 0, -1.0, 0.0  # spent: wall seconds of the earlier legs of a resumed run, up to last.pt
     last = out / "last.pt"
     if cfg.resume and last.is_file():
         blob = torch.load(last, map_location="cpu", weights_only=False)
@@ -427,6 +427,7 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
         opt.load_state_dict(blob["optimizer"])
         sched.load_state_dict(blob["scheduler"])
         step, best, history = int(blob["step"]), float(blob["best"]), list(blob["history"])
+        spent = float(blob.get("wall_s", 0.0))
         rng = np.random.default_rng()
         rng.bit_generator.state = blob["rng"]
         torch.set_rng_state(blob["torch_rng"])
@@ -458,13 +459,16 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
                 save_checkpoint(out / "pointer.pt", net, made_by=made_by | {"step": step, "val": score})
             save_checkpoint(last, net, made_by=made_by, extra={
                 "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "step": step, "best": best,
-                "history": history, "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state()})
+                "history": history, "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
+                "wall_s": spent + time.perf_counter() - t0})
             with open(out / "history.jsonl", "w") as f:
                 f.writelines(json.dumps(h) + "\n" for h in history)
     bar.close()
     _plot(history, out / "loss.png")
     final, _ = load_checkpoint(out / "pointer.pt")
-    report = {"train_wall_s": round(time.perf_counter() - t0, 1), "steps": step, "vocab": vocab,
+    leg = time.perf_counter() - t0
+    report = {"train_wall_s": round(spent + leg, 1), "leg_wall_s": round(leg, 1), "legs": len(made_by["commands"]),
+              "steps": step, "vocab": vocab,
               "made_by": made_by, "splits": {"validation": evaluate(final, val_items, cfg.n_points)}}
     for name, load in eval_sets.items():
         report["splits"][name] = evaluate(final, _items(load(), cfg.image_size, cfg.stride), cfg.n_points)
