@@ -90,8 +90,8 @@ def region_points(prob: np.ndarray, n: int, level: float = 0.9) -> np.ndarray:
     """(n, 2) pixel points (u, v) spread over the top of an (H, W) probability map.
 
     The region is the connected set of pixels at or above ``level`` times the peak that holds the peak; the points
-    are spread over it by farthest-point sampling from its centre (eroded by 2 pixels, as the oracle erodes a mask,
-    as long as that leaves ``n``: a point on the edge lifts onto what lies behind the object). Measured on the test scenes (the shipped checkpoint): 98.4 % of such points
+    are spread over it by farthest-point sampling from its centre (eroded by a pixel, as long as that leaves
+    ``n``), like the oracle over a mask. Measured on the test scenes (the shipped checkpoint): 98.4 % of such points
     fall inside their object, spread over 0.89 of the oracle's extent; a region at half the peak spreads wider but
     misses more (80 % at 0.7), and the skills that read an object's extent (a box lid's hinge, a jenga brick's face)
     need the spread. Fewer points when the region is tiny, (0, 2) when it is empty."""
@@ -102,7 +102,7 @@ def region_points(prob: np.ndarray, n: int, level: float = 0.9) -> np.ndarray:
     top = labels[np.unravel_index(int(np.argmax(prob)), prob.shape)]
     if top:
         region = labels == top
-    pts = spread_points(region, n, erode=2)
+    pts = spread_points(region, n, erode=1)
     return pts if len(pts) >= n else spread_points(region, n, erode=0)
 
 
