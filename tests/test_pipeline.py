@@ -1,4 +1,5 @@
-"""End to end: the pipeline (pointer oracle, planner rules) on the three tasks, and bad input ending cleanly."""
+"""End to end: the default pipeline (the lite pointer, the rules planner, the sensor-only world) on three tasks
+(seeds 0..9: 10, 10 and 9 successes at c2cfd4c), and bad input ending cleanly."""
 
 from __future__ import annotations
 
