@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _report import git_rev, machine, write_section  # noqa: E402
 from hiwe.eval.config import EvalConfig  # noqa: E402
 from hiwe.eval.runner import run_eval  # noqa: E402
+from hiwe.perception.config import PointerConfig  # noqa: E402
 
 
 def _busy_cpu_s() -> float:
@@ -44,7 +45,8 @@ def _own_cpu_s() -> float:
 
 def measure(workers: int, tasks: tuple[str, ...], seeds: int, episodes: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="bench_eval_") as d:
-        cfg = EvalConfig(tasks=tasks, seeds=seeds, episodes=episodes, workers=workers, output_dir=d, artefacts="none")
+        cfg = EvalConfig(tasks=tasks, seeds=seeds, episodes=episodes, workers=workers, output_dir=d, artefacts="none",
+                         pointer=PointerConfig(backend="oracle"))
         load0, busy0, own0 = os.getloadavg()[0], _busy_cpu_s(), _own_cpu_s()
         t0 = time.perf_counter()
         run = run_eval(cfg, progress=False, log=lambda s: None)

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from _report import git_rev, machine, write_section  # noqa: E402
 from hiwe.env import TaskEnv  # noqa: E402
-from hiwe.pipeline import HiWEAgent  # noqa: E402
+from hiwe.pipeline import AgentConfig, HiWEAgent, PointerConfig  # noqa: E402
 
 TASKS = ("pick_and_lift", "put_block", "push_block")
 
@@ -36,7 +36,7 @@ def main() -> int:
     a = ap.parse_args()
     tasks = a.tasks.split(",")
     envs = {t: TaskEnv(t) for t in tasks}
-    agent = HiWEAgent()
+    agent = HiWEAgent(AgentConfig(pointer=PointerConfig(backend="oracle")))  # the section's PRIVILEGED pointer
     records = []
     for i in range(a.episodes):
         task = tasks[i % len(tasks)]

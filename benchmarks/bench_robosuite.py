@@ -22,7 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).parent))
 
 from _report import git_rev, machine, write_section  # noqa: E402
-from hiwe.pipeline import AgentConfig, HiWEAgent
+from hiwe.pipeline import AgentConfig, HiWEAgent, PointerConfig
 from hiwe.suites.robosuite_env import RobosuiteEnv  # noqa: E402
 from hiwe.suites.robosuite_tasks import ROBOSUITE_TASKS  # noqa: E402
 from hiwe.world.config import WorldModelConfig  # noqa: E402
@@ -41,7 +41,7 @@ ROBOMIMIC_BC_RNN_PH = {
 def run_task(task: str, episodes: int, first_seed: int) -> dict:
     env = RobosuiteEnv(task)
     # robosuite's cell is not HiWE's: the PRIVILEGED simulator world (WorldModelConfig.check_suite)
-    agent = HiWEAgent(AgentConfig(world=WorldModelConfig(backend="simulator")))
+    agent = HiWEAgent(AgentConfig(pointer=PointerConfig(backend="oracle"), world=WorldModelConfig(backend="simulator")))
     records = []
     try:
         for seed in range(first_seed, first_seed + episodes):

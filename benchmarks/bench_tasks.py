@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from _report import git_rev, machine, write_section  # noqa: E402
 from hiwe.env import TaskEnv  # noqa: E402
-from hiwe.pipeline import HiWEAgent  # noqa: E402
+from hiwe.pipeline import AgentConfig, HiWEAgent, PointerConfig  # noqa: E402
 from hiwe.sim.world import WorldConfig  # noqa: E402
 from hiwe.tasks.reference import run_reference  # noqa: E402
 
@@ -48,7 +48,7 @@ def _run_reference(task: str, mode: str, seeds: int, log) -> list[dict]:
 
 def _run_pipeline(task: str, mode: str, seeds: int, log) -> list[dict]:
     env = TaskEnv(task, WorldConfig(grasp_mode=mode))
-    agent = HiWEAgent()
+    agent = HiWEAgent(AgentConfig(pointer=PointerConfig(backend="oracle")))  # the section's PRIVILEGED pointer
     out = []
     try:
         for s in range(seeds):

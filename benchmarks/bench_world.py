@@ -38,13 +38,15 @@ def build_times(n: int = 5) -> dict[str, float]:
 
     from hiwe.env import TaskEnv
     from hiwe.outcome import EpisodeArtefacts
-    from hiwe.pipeline import AgentConfig, HiWEAgent
+    from hiwe.pipeline import AgentConfig, HiWEAgent, PointerConfig
     from hiwe.sim.sensors import SensorConfig
     from hiwe.world.stage import without_segmentation
 
     times: dict[str, list[float]] = {"observe": [], "build": [], "describe": [], "describe_faulty": []}
-    clean = HiWEAgent()
-    faulty = HiWEAgent(AgentConfig(sensors=SensorConfig(depth_noise_k=0.003, extrinsic_mm=5.0, extrinsic_deg=0.5)))
+    oracle = PointerConfig(backend="oracle")  # every row of the section points with the PRIVILEGED oracle
+    clean = HiWEAgent(AgentConfig(pointer=oracle))
+    faulty = HiWEAgent(AgentConfig(pointer=oracle, sensors=SensorConfig(depth_noise_k=0.003, extrinsic_mm=5.0,
+                                                                        extrinsic_deg=0.5)))
     for k, task in enumerate(["put_block", "play_jenga", "put_knife", "sort_mustard", "take_umbrella"][:n]):
         env = TaskEnv(task)
         ins = env.reset(k)
@@ -77,10 +79,10 @@ def check_rates(n: int = 2000, seed: int = 0) -> tuple[float, float, int]:
     from hiwe.env import TaskEnv
     from hiwe.motion.plan_executor import SimulatorScene
     from hiwe.outcome import EpisodeArtefacts
-    from hiwe.pipeline import HiWEAgent
+    from hiwe.pipeline import AgentConfig, HiWEAgent, PointerConfig
 
     env = TaskEnv("put_block")
-    agent = HiWEAgent()
+    agent = HiWEAgent(AgentConfig(pointer=PointerConfig(backend="oracle")))
     ins = env.reset(seed)
     obs, _ = agent.world_stage.observe(env.world, ins, seed)
     views = agent._point_views(agent._make_pointer(env), obs, ins, EpisodeArtefacts())
@@ -110,7 +112,8 @@ def main() -> int:
     ap.add_argument("--report-only", action="store_true", help="summarise OUTPUT without running episodes")
     a = ap.parse_args()
     t0 = time.perf_counter()
-    cmd = ["eval", "--preset", "world", "--seeds", str(a.seeds), "--episodes", str(a.episodes), "--workers",
+    cmd = ["eval", "--preset", "world", "--pointer.backend", "oracle", "--seeds", str(a.seeds), "--episodes",
+           str(a.episodes), "--workers",
            str(a.workers), "--output_dir", a.output, "--artefacts", "none"]
     if a.variants:
         cmd += ["--variants", *a.variants]

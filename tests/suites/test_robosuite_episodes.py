@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from hiwe.errors import ConfigError
-from hiwe.pipeline import AgentConfig, HiWEAgent
+from hiwe.pipeline import AgentConfig, HiWEAgent, PointerConfig
 from hiwe.world.config import WorldModelConfig
 
-SIMULATOR_WORLD = AgentConfig(world=WorldModelConfig(backend="simulator"))
+SIMULATOR_WORLD = AgentConfig(pointer=PointerConfig(backend="oracle"), world=WorldModelConfig(backend="simulator"))
 
 
 def test_reset_is_reproducible_from_the_seed(lift_env):

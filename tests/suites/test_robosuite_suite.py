@@ -7,6 +7,7 @@ import pytest
 from hiwe.errors import ConfigError
 from hiwe.eval.config import EvalConfig
 from hiwe.eval.presets import resolve_tasks
+from hiwe.perception.config import PointerConfig
 from hiwe.suites import SUITES
 from hiwe.world.config import WorldModelConfig
 
@@ -38,5 +39,6 @@ def test_eval_refuses_the_sensor_world_on_robosuite():
 
     with pytest.raises(ConfigError, match="--world.backend simulator"):
         resolve_variants(EvalConfig(suite="robosuite", tasks=("Lift",)))
-    cfg = EvalConfig(suite="robosuite", tasks=("Lift",), world=WorldModelConfig(backend="simulator"))
+    cfg = EvalConfig(suite="robosuite", tasks=("Lift",), world=WorldModelConfig(backend="simulator"),
+                     pointer=PointerConfig(backend="oracle"))
     assert resolve_variants(cfg)[0].agent.world.privileged

@@ -111,9 +111,9 @@ class PointerConfig:
     def __post_init__(self) -> None:
         if self.n_points < 1:
             raise ConfigError(f"--pointer.n_points must be >= 1, got {self.n_points}")
-        if self.backend == "oracle" and self.n_points < 3:
-            raise ConfigError(f"--pointer.n_points must be >= 3 for the oracle (PointVLM's minimum), got "
-                              f"{self.n_points}")
+        if self.backend in ("oracle", "lite") and self.n_points < 3:
+            raise ConfigError(f"--pointer.n_points must be >= 3 for the oracle and lite pointers (PointVLM's minimum), "
+                              f"got {self.n_points}")
 
     def check_suite(self, suite: str) -> None:
         """Refuse the lite pointer on a suite whose scenes it was not trained on (it is trained on HiWE's own
