@@ -5,7 +5,7 @@
 
 writes ``src/hiwe/perception/lite/weights/lite_pointer.pt`` (the default ``--pointer.lite.checkpoint``) and
 ``lite_pointer.json`` beside it: the command and data version that made it, its training report, and its point
-accuracy on the fixed check sample (``hiwe.perception.lite.train.CHECK_SAMPLE``), which the tests score again.
+accuracy on the fixed check sample (``hiwe.perception.lite.ship.CHECK_SAMPLE``), which the tests score again.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import argparse
 import json
 import sys
 
-from hiwe.perception.lite.train import ship_checkpoint
+from hiwe.perception.lite.ship import ship_checkpoint
 
 
 def main() -> int:

@@ -124,8 +124,14 @@ def test_cli_unknown_task_lists_valid_names(tmp_path, capsys):
 
 def test_cli_user_instruction_overrides_the_task(tmp_path, capsys, fixed_planner):
     name = fixed_planner("open\n")
+    # The default lite pointer reads the instruction: one about nothing it knows ends at the point stage, typed.
     main(["run", "--task", "pick_and_lift", "--planner.backend", name, "--instruction", "do a little dance",
-          "--video", "False", "--output_dir", str(tmp_path)])
+          "--video", "False", "--output_dir", str(tmp_path / "lite")])
+    record = json.loads((tmp_path / "lite" / "pick_and_lift_seed0" / "result.json").read_text())
+    assert record["failed_stage"] == "point" and "names nothing it knows" in record["failure_reason"]
+    # The PRIVILEGED oracle points at the task's objects whatever it is told; the plan runs, the task check says no.
+    main(["run", "--task", "pick_and_lift", "--planner.backend", name, "--instruction", "do a little dance",
+          "--pointer.backend", "oracle", "--video", "False", "--output_dir", str(tmp_path)])
     record = json.loads((tmp_path / "pick_and_lift_seed0" / "result.json").read_text())
     assert record["instruction"] == "do a little dance" and record["success"] is False
     assert record["failed_stage"] is None and record["failure_reason"].startswith("task check failed: ")

@@ -123,7 +123,7 @@ def shipped():
 
 
 def test_the_shipped_checkpoint_reproduces_its_recorded_accuracy(shipped):
-    from hiwe.perception.lite.train import CHECK_SAMPLE, check_accuracy
+    from hiwe.perception.lite.ship import CHECK_SAMPLE, check_accuracy
 
     pointer, path = shipped
     made = pointer.meta["made_by"]

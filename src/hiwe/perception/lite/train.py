@@ -23,34 +23,17 @@ answer misses counts its points as wrong.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
-import re
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 import numpy as np
 
 from hiwe.errors import ConfigError
-
-if TYPE_CHECKING:
-    from hiwe.perception.lite.samples import PointingSample
-
-#: Instructions that name no object of the task scenes: trained to ask for nothing, so that such an instruction gets
-#: a typed pointing error instead of invented points (the tests ask others).
-NEGATIVE_INSTRUCTIONS = (
-    "tell me a joke", "what time is it", "sing a song", "turn around and wave", "say hello to everyone",
-    "how is the weather today", "count to ten", "write an email to my boss", "play some music",
-    "book a table for two", "translate this sentence", "what is the capital of france", "stand still",
-    "call my mother", "order a pizza", "dance for me", "set an alarm for seven", "describe your day",
-    "switch to spanish", "read me the news",
-)
-
-#: splits a dataset directory may hold, in report order (``train`` is read for training only)
-EVAL_SPLITS = ("test_seeds", "test_phrasing", "test_combo", "test_appearance")
+from hiwe.perception.lite.sources import NEGATIVE_INSTRUCTIONS
 
 
 @dataclass(frozen=True)
@@ -165,76 +148,6 @@ def _items(samples: list, image_size: int, stride: int) -> list[_Item]:
     return out
 
 
-def from_referring(sample) -> PointingSample:
-    """A referring sample (:class:`~hiwe.perception.refer.ReferringSample`, e.g. RoboRefIt's) as a ``refer``
-    pointing sample: "Point at <expression>." with the expression (``:;{}()`` dropped) as its one target."""
-    from hiwe.perception.lite.samples import PointingSample
-
-    name = re.sub(r"[:;{}()]", " ", sample.expression)
-    name = " ".join(name.split()) or "object"
-    return PointingSample(image=np.asarray(sample.frame.rgb), instruction=f"Point at {name}.",
-                          targets={name: np.asarray(sample.mask, bool)}, kind="refer", category=sample.category,
-                          source=sample.source)
-
-
-def _roborefit_sets(path: str):
-    """(train samples loader, split name -> loader, manifest-like facts, validation split) of a RoboRefIt
-    directory: ``train`` for training, ``testA`` / ``testB`` (those present) for validation and the report."""
-    from hiwe.perception.datasets import ROBOREFIT_SPLITS, _roborefit_root, read_roborefit
-
-    root = _roborefit_root(Path(path).expanduser())  # ConfigError when it holds no split
-    have = [s for s in ROBOREFIT_SPLITS if (root / s / f"roborefit_{s}.json").is_file()]
-    if "train" not in have:
-        raise ConfigError(f"{path}: RoboRefIt has no train split here ({root}/train/roborefit_train.json)")
-    load = lambda split: [from_referring(r) for r in read_roborefit(path, (split,))]  # noqa: E731
-    sets = {s: (lambda s=s: load(s)) for s in have if s != "train"}
-    digest = hashlib.sha256((root / "train" / "roborefit_train.json").read_bytes()).hexdigest()
-    return (lambda: load("train")), sets, {"data_version": "roborefit", "sha256": digest}, \
-        next(iter(sets), "")
-
-
-def _split_dirs(data: Path) -> tuple[Path, dict[str, Path]]:
-    """(the training directory, split name -> evaluation directory)."""
-    if (data / "manifest.json").is_file():
-        return data, {}
-    train = data / "train"
-    if not (train / "manifest.json").is_file():
-        raise ConfigError(f"{data}: no dataset here (neither {data}/manifest.json nor {train}/manifest.json); "
-                          f"make one with hiwe data pointing --output_dir {data}")
-    return train, {s: data / s for s in EVAL_SPLITS if (data / s / "manifest.json").is_file()}
-
-
-def _shift(x, dy: int, dx: int):
-    """``x`` (..., H, W) moved by (dy, dx) pixels, zeros shifted in."""
-    import torch.nn.functional as F
-
-    h, w = x.shape[-2:]
-    pad = (max(dx, 0), max(-dx, 0), max(dy, 0), max(-dy, 0))
-    return F.pad(x, pad)[..., max(-dy, 0):max(-dy, 0) + h, max(-dx, 0):max(-dx, 0) + w]
-
-
-def _augment(imgs, covers: list, rows: list[int], rng: np.random.Generator, stride: int, max_shift: int):
-    """Photometric jitter (brightness, per-channel gain, gamma, offset, pixel noise: what a real camera and room
-    vary) of the (B, 3, S, S) images, and a random shift of each image by whole heatmap cells (camera placement),
-    applied to its rows' coverage targets too. Returns (images, coverage list)."""
-    import torch
-
-    b = imgs.shape[0]
-    gain = rng.uniform(0.65, 1.35, (b, 1, 1, 1)) * rng.uniform(0.9, 1.1, (b, 3, 1, 1))
-    gamma = torch.from_numpy(rng.uniform(0.75, 1.35, (b, 1, 1, 1))).float()
-    bias = torch.from_numpy(rng.uniform(-0.06, 0.06, (b, 1, 1, 1))).float()
-    imgs = (imgs.clamp_min(1e-4) ** gamma * torch.from_numpy(gain).float() + bias
-            + torch.randn(imgs.shape) * rng.uniform(0.0, 0.03)).clamp(0, 1)
-    if max_shift <= 0:
-        return imgs, covers
-    cells = rng.integers(-max_shift, max_shift + 1, (b, 2))
-    out = imgs.clone()
-    for i, (cy, cx) in enumerate(cells):
-        out[i] = _shift(imgs[i], int(cy) * stride, int(cx) * stride)
-    covers = [_shift(torch.from_numpy(c), int(cells[r][0]), int(cells[r][1])).numpy() for c, r in zip(covers, rows)]
-    return out, covers
-
-
 def _batch(net, items: list[_Item], rng: np.random.Generator, *, augment: bool, word_dropout: float = 0.0,
            questions: list[tuple[str, tuple[str, ...], str]] = (), n_questions: int = 0, max_shift: int = 0,
            absent: float = 0.0):
@@ -249,6 +162,7 @@ def _batch(net, items: list[_Item], rng: np.random.Generator, *, augment: bool, 
     import torch
     import torch.nn.functional as F
 
+    from hiwe.perception.lite.augment import augment
     from hiwe.perception.lite.model import select_features
 
     imgs = torch.from_numpy(np.stack([it.image for it in items])).float() / 255.0
@@ -273,7 +187,7 @@ def _batch(net, items: list[_Item], rng: np.random.Generator, *, augment: bool, 
                     names.append(n)
                     cover.append(np.zeros_like(it.coverage[0]))
     if augment:
-        imgs, cover = _augment(imgs, cover, rows, rng, net.config.stride, max_shift)
+        imgs, cover = augment(imgs, cover, rows, rng, net.config.stride, max_shift)
     feats = net.encode_image(imgs)
     logits = net.heatmaps(select_features(feats, rows), instr, names, word_dropout)
     target = torch.from_numpy(np.stack(cover)).float()
@@ -373,13 +287,14 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
     from hiwe.perception.lite.model import LiteNetConfig, LitePointNet
     from hiwe.perception.lite.pointer import load_checkpoint, save_checkpoint
     from hiwe.perception.lite.samples import read_dataset, read_manifest
+    from hiwe.perception.lite.sources import roborefit_sets, split_dirs
 
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     if cfg.data_format == "roborefit":  # before anything is written
-        train_samples, eval_sets, manifest, val_split = _roborefit_sets(cfg.data)
+        train_samples, eval_sets, manifest, val_split = roborefit_sets(cfg.data)
     else:
-        train_dir, eval_dirs = _split_dirs(Path(cfg.data))
+        train_dir, eval_dirs = split_dirs(Path(cfg.data))
         manifest = read_manifest(train_dir)
         train_samples = lambda: read_dataset(train_dir)  # noqa: E731
         eval_sets = {name: (lambda d=d: read_dataset(d)) for name, d in eval_dirs.items()}
@@ -479,43 +394,3 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
         lines.append(f"| {name} | {s['samples']} | {s['point_accuracy']:.3f} | {rel} |")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return report
-
-
-#: The fixed sample a shipped checkpoint records its accuracy on, and the tests score it on again: one scene per
-#: task of the ``test_seeds`` split at test-seed run 9 (never a training, validation or ``hiwe point-eval`` run),
-#: rendered at 256 x 256.
-CHECK_SAMPLE = {"split": "test_seeds", "run": 9, "scenes": 1, "image_size": 256}
-
-
-def check_samples(spec: dict | None = None) -> list:
-    """The samples of ``spec`` (default :data:`CHECK_SAMPLE`), generated (deterministic)."""
-    from hiwe.perception.lite.data import POINTING_SPLITS, generate_pointing
-
-    spec = dict(CHECK_SAMPLE if spec is None else spec)
-    return list(generate_pointing(None, scenes=spec["scenes"], run=spec["run"], image_size=spec["image_size"],
-                                  **POINTING_SPLITS[spec["split"]]))
-
-
-def check_accuracy(net, spec: dict | None = None, n_points: int = 5) -> dict:
-    """:func:`evaluate`'s scores of ``net`` on the samples of ``spec`` (default :data:`CHECK_SAMPLE`)."""
-    items = _items(check_samples(spec), net.config.image_size, net.config.stride)
-    return evaluate(net, items, n_points)
-
-
-def ship_checkpoint(src: str | Path, dst: str | Path | None = None) -> dict:
-    """Copy the trained checkpoint ``src`` to ``dst`` (default: the package's
-    :data:`~hiwe.perception.lite.pointer.SHIPPED`), recording in its ``made_by`` the accuracy on
-    :data:`CHECK_SAMPLE` (``check``) and the training report (``report``: ``src``'s directory's ``report.json``,
-    when there); writes the same ``made_by`` beside it as JSON (``lite_pointer.json``). Returns that ``made_by``."""
-    from hiwe.perception.lite.pointer import SHIPPED, load_checkpoint, save_checkpoint
-
-    dst = Path(dst) if dst is not None else SHIPPED
-    net, blob = load_checkpoint(src)
-    made_by = dict(blob["made_by"])
-    report = Path(src).parent / "report.json"
-    if report.is_file():
-        made_by["report"] = {k: v for k, v in json.loads(report.read_text()).items() if k != "made_by"}
-    made_by["check"] = {**CHECK_SAMPLE, **check_accuracy(net)}
-    save_checkpoint(dst, net, made_by=made_by)
-    dst.with_suffix(".json").write_text(json.dumps(made_by, indent=2, default=str) + "\n")
-    return made_by
