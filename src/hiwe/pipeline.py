@@ -56,6 +56,15 @@ class AgentConfig:
         return AgentConfig(pointer=self.pointer, planner=self.planner, hgm=self.hgm, motion=self.motion,
                            world=self.world, sensors=self.sensors)
 
+    def check_suite(self, suite: str) -> None:
+        """Refuse stage backends that do not model ``suite``'s scenes (the sensor-only world, the lite pointer).
+
+        Raises:
+            ConfigError: naming the option that runs the suite.
+        """
+        self.world.check_suite(suite)
+        self.pointer.check_suite(suite)
+
     def check_sections(self) -> None:
         """Refuse a pointer or planner backend section that is set but not selected
         (:func:`hiwe.config.check_sections`); the commands that run one agent call it.
@@ -145,9 +154,7 @@ class HiWEAgent:
         Returns:
             (result, artefacts): what each stage reached produced (the fields of stages not reached stay None).
         """
-        suite = getattr(env, "suite", "hiwe")
-        self.config.world.check_suite(suite)  # ConfigError before anything runs
-        self.config.pointer.check_suite(suite)
+        self.config.check_suite(getattr(env, "suite", "hiwe"))  # ConfigError before anything runs
         sampled = env.reset(seed)
         instruction = instruction or sampled
         rng = np.random.default_rng(seed)

@@ -65,8 +65,7 @@ def cmd_run(cfg: RunConfig) -> int:
     from hiwe.suites import make_env
     from hiwe.viz import VideoRecorder
 
-    cfg.agent().world.check_suite(cfg.suite)
-    cfg.agent().pointer.check_suite(cfg.suite)
+    cfg.agent().check_suite(cfg.suite)
     prefix = "" if cfg.suite == "hiwe" else f"{cfg.suite}_"
     out = Path(cfg.output_dir) / f"{prefix}{cfg.task}_seed{cfg.seed}"
     env = make_env(cfg.suite, cfg.task, grasp_mode=cfg.grasp_mode)

@@ -192,8 +192,7 @@ def resolve_variants(cfg: EvalConfig) -> list[Variant]:
             variants.append(Variant(name if name is not None else _diff_label(agent), agent, ov, cfg.grasp_mode))
     for v in variants:
         _check_backends(v)
-        v.agent.world.check_suite(cfg.suite)
-        v.agent.pointer.check_suite(cfg.suite)
+        v.agent.check_suite(cfg.suite)
     check_sections([v.agent.pointer for v in variants], "pointer")  # a section no variant selects is a mistake
     check_sections([v.agent.planner for v in variants], "planner")
     return variants

@@ -148,9 +148,13 @@ def _items(samples: list, image_size: int, stride: int) -> list[_Item]:
     return out
 
 
+def _names_by_task(questions) -> dict[str, set[str]]:  # task -> every answer name of its (instruction, names, task)
+    return {t: set().union(*(a for _, a, u in questions if u == t)) for t in {q[2] for q in questions}}
+
+
 def _batch(net, items: list[_Item], rng: np.random.Generator, *, augment: bool, word_dropout: float = 0.0,
            questions: list[tuple[str, tuple[str, ...], str]] = (), n_questions: int = 0, max_shift: int = 0,
-           absent: float = 0.0):
+           absent: float = 0.0, task_names: dict[str, set[str]] | None = None):
     """Loss of one batch: (total, relevance part, heatmap part) tensors.
 
     The heatmap part is over ``items``, plus, for a fraction ``absent`` of its task items, another task's question
@@ -167,9 +171,7 @@ def _batch(net, items: list[_Item], rng: np.random.Generator, *, augment: bool, 
 
     imgs = torch.from_numpy(np.stack([it.image for it in items])).float() / 255.0
     rows, instr, names, cover = [], [], [], []
-    task_names: dict[str, set[str]] = {}
-    for _, answer, task in questions:
-        task_names.setdefault(task, set()).update(answer)
+    task_names = _names_by_task(questions) if task_names is None else task_names
     for i, it in enumerate(items):
         for n, c in zip(it.names, it.coverage):
             rows.append(i)
@@ -320,6 +322,7 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
         items = [items[i] for i in order[k:]]
     vocab = sorted({n for it in items if it.relevance for n in it.names})
     questions = [(it.instruction, tuple(it.names), it.task) for it in items if it.relevance]
+    by_task = _names_by_task(questions)  # once, not per step
     torch.manual_seed(cfg.seed)
     net = LitePointNet(vocab, LiteNetConfig(image_size=cfg.image_size, width=cfg.width, stride=cfg.stride))
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -351,7 +354,8 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
     while step < cfg.steps:
         batch = [items[i] for i in rng.integers(0, len(items), cfg.batch)]
         loss, rel, heat = _batch(net, batch, rng, augment=True, word_dropout=cfg.word_dropout, questions=questions,
-                                 n_questions=cfg.questions, max_shift=cfg.max_shift, absent=cfg.absent)
+                                 n_questions=cfg.questions, max_shift=cfg.max_shift, absent=cfg.absent,
+                                 task_names=by_task)
         opt.zero_grad()
         loss.backward()
         opt.step()
