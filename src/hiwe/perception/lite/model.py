@@ -2,9 +2,12 @@
 name it knows, whether the instruction asks for it and where it is in the image.
 
 - **Text** (:class:`TextEncoder`): words and character trigrams of the lower-cased text hashed into
-  ``text_buckets`` buckets, an embedding bag (mean), two linear layers. Trained from scratch on the generated
-  instructions (no pretrained encoder is available offline), with word dropout, so a paraphrase is understood
-  through the words and trigrams it shares with the training phrasings.
+  ``text_buckets`` buckets, an embedding bag (mean), trained from scratch on the generated instructions with word
+  dropout; with ``text="minilm+hashed"`` (the shipped checkpoint) plus a learned projection of the text's frozen
+  pretrained sentence embedding (all-MiniLM-L6-v2, :mod:`hiwe.perception.lite.sentence`), so that a paraphrase
+  is understood through what the pretrained encoder knows of its words, not only through the words and trigrams it
+  shares with the training phrasings. In training the hashed part of a row is dropped with probability
+  ``sentence_only`` so that the sentence embedding alone must carry the instruction. Then two linear layers.
 - **Relevance**: from the instruction's embedding alone, one logit per name of the vocabulary (the answer names
   seen in training): which objects the answer must name. Multi-label (sigmoid).
 - **Where** (:class:`LitePointNet`): a 4-stage convolutional encoder (stride 8) of the image resized to
@@ -31,6 +34,10 @@ nn = torch.nn
 F = torch.nn.functional
 
 
+#: the text encoders :class:`TextEncoder` builds
+TEXT_ENCODERS = ("hashed", "minilm+hashed")
+
+
 @dataclass(frozen=True)
 class LiteNetConfig:
     """Sizes of :class:`LitePointNet` (stored in every checkpoint)."""
@@ -45,10 +52,14 @@ class LiteNetConfig:
     """hashed word / trigram buckets"""
     stride: int = 8
     """heatmap stride, pixels: 8 (the encoder's last stage) or 4 (one decoder step onto the stride-4 stage)"""
+    text: str = "hashed"
+    """text encoder: ``hashed`` (words and trigrams only) or ``minilm+hashed`` (plus the frozen sentence embedding)"""
 
     def __post_init__(self) -> None:
         if self.stride not in (4, 8):
             raise ValueError(f"stride must be 4 or 8, got {self.stride}")
+        if self.text not in TEXT_ENCODERS:
+            raise ValueError(f"text must be one of {', '.join(TEXT_ENCODERS)}, got {self.text!r}")
         if self.image_size % 8:
             raise ValueError(f"image_size must be a multiple of 8, got {self.image_size}")
 
@@ -73,17 +84,27 @@ def text_features(text: str, buckets: int, words: list[str] | None = None) -> li
 
 
 class TextEncoder(nn.Module):
-    """Hashed bag of words and trigrams -> (B, text_dim) embedding."""
+    """Hashed bag of words and trigrams (+ a projection of the frozen sentence embedding when ``sentence``) ->
+    (B, text_dim) embedding."""
 
-    def __init__(self, buckets: int, dim: int) -> None:
+    def __init__(self, buckets: int, dim: int, sentence: bool = False, sentence_only: float = 0.3) -> None:
         super().__init__()
         self.buckets = buckets
         self.bag = nn.EmbeddingBag(buckets, dim, mode="mean")
         self.mlp = nn.Sequential(nn.Linear(dim, dim), nn.ReLU(), nn.Linear(dim, dim))
+        self.sentence_only = sentence_only
+        if sentence:
+            from hiwe.perception.lite.sentence import DIM, shared_encoder
+
+            self.embedder = shared_encoder  # a function, not a submodule: the frozen encoder is not in state_dict
+            self.project = nn.Linear(DIM, dim)
+        else:
+            self.project = None
 
     def forward(self, texts: list[str], word_dropout: float = 0.0):
         """(B, dim) embeddings; ``word_dropout``: in training, drop each word with this probability (one kept at
-        least), so that no single word carries an instruction."""
+        least), so that no single word carries an instruction (and, with the sentence embedding, drop the hashed
+        part of a row with probability ``sentence_only``)."""
         ids, offsets = [], []
         for t in texts:
             offsets.append(len(ids))
@@ -95,7 +116,13 @@ class TextEncoder(nn.Module):
                 words = [w for w, k in zip(words, keep) if k]
             ids += text_features(t, self.buckets, words)
         device = self.bag.weight.device
-        return self.mlp(self.bag(torch.tensor(ids, device=device), torch.tensor(offsets, device=device)))
+        x = self.bag(torch.tensor(ids, device=device), torch.tensor(offsets, device=device))
+        if self.project is not None:
+            if word_dropout > 0 and self.training and self.sentence_only > 0:
+                keep = (torch.rand(len(texts), 1, device=device) >= self.sentence_only).float()
+                x = x * keep / (1 - self.sentence_only)
+            x = x + self.project(self.embedder()(texts).to(device))
+        return self.mlp(x)
 
 
 def _block(cin: int, cout: int, stride: int) -> nn.Sequential:
@@ -116,7 +143,7 @@ class LitePointNet(nn.Module):
         self.config = config or LiteNetConfig()
         c, d = self.config.width, self.config.text_dim
         self.vocab = list(vocab)
-        self.text = TextEncoder(self.config.text_buckets, d)
+        self.text = TextEncoder(self.config.text_buckets, d, sentence=self.config.text == "minilm+hashed")
         self.relevance = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, len(self.vocab)))
         self.stem = nn.Sequential(_block(5, c, 2), _block(c, c, 2))  # stride 4
         self.deep = nn.Sequential(_block(c, 2 * c, 2), _block(2 * c, 2 * c, 1))  # stride 8

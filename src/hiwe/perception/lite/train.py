@@ -62,6 +62,9 @@ class TrainPointerConfig:
     """channels of the network's first stage"""
     stride: int = 4
     """heatmap stride, pixels (4 or 8)"""
+    text: Literal["minilm+hashed", "hashed"] = "minilm+hashed"
+    """text encoder: hashed words and trigrams plus the frozen pretrained sentence embedding (all-MiniLM-L6-v2,
+    shipped offline by the vlm extra), or hashed words and trigrams only (trained from scratch)"""
     word_dropout: float = 0.2
     """probability of dropping each instruction word in training"""
     questions: int = 64
@@ -98,8 +101,7 @@ class TrainPointerConfig:
         if self.image_size % 8:
             raise ConfigError(f"--image_size must be a multiple of 8, got {self.image_size}")
         if self.stride not in (4, 8) or not 0 <= self.word_dropout < 1:
-            raise ConfigError(f"--stride must be 4 or 8 and --word_dropout in [0, 1), got {self.stride}, "
-                              f"{self.word_dropout}")
+            raise ConfigError(f"--stride must be 4 or 8, --word_dropout in [0, 1): {self.stride}, {self.word_dropout}")
         if (not self.lr > 0 or self.weight_decay < 0 or self.seed < 0 or self.threads < 0 or self.max_samples < 0
                 or self.max_shift < 0 or not 0 <= self.absent <= 1):
             raise ConfigError("--lr must be > 0; --weight_decay, --seed, --threads, --max_samples, --max_shift >= 0; "
@@ -268,9 +270,8 @@ def _plot(history: list[dict], path: Path) -> None:
         ax[0].plot(steps, [h[key] for h in history if "loss" in h], label=key)
     ax[0].set_xlabel("step"), ax[0].set_ylabel("training loss"), ax[0].set_yscale("log"), ax[0].legend()
     val = [h for h in history if "val_point_accuracy" in h]
-    ax[1].plot([h["step"] for h in val], [h["val_point_accuracy"] for h in val], marker="o", label="points")
-    ax[1].plot([h["step"] for h in val], [h["val_relevance_accuracy"] or 0 for h in val], marker="s",
-               label="relevance")
+    for key, marker, label in (("val_point_accuracy", "o", "points"), ("val_relevance_accuracy", "s", "relevance")):
+        ax[1].plot([h["step"] for h in val], [h[key] or 0 for h in val], marker=marker, label=label)
     ax[1].set_xlabel("step"), ax[1].set_ylabel("validation accuracy"), ax[1].set_ylim(0, 1), ax[1].legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -324,7 +325,8 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
     questions = [(it.instruction, tuple(it.names), it.task) for it in items if it.relevance]
     by_task = _names_by_task(questions)  # once, not per step
     torch.manual_seed(cfg.seed)
-    net = LitePointNet(vocab, LiteNetConfig(image_size=cfg.image_size, width=cfg.width, stride=cfg.stride))
+    net = LitePointNet(vocab, LiteNetConfig(image_size=cfg.image_size, width=cfg.width, stride=cfg.stride,
+                                            text=cfg.text))
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(s, cfg.steps) / cfg.steps)))
@@ -364,8 +366,7 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
         bar.update(1)
         if step % 10 == 0 or step == 1:
             history.append({"step": step, "loss": float(loss.detach()), "relevance": float(rel.detach()),
-                            "heat": float(heat.detach()),
-                            "lr": float(sched.get_last_lr()[0])})
+                            "heat": float(heat.detach()), "lr": float(sched.get_last_lr()[0])})
             bar.set_postfix(loss=f"{float(loss.detach()):.3f}")
         if step % cfg.val_every == 0 or step == cfg.steps:
             score = evaluate(net, val_items, cfg.n_points)
@@ -384,11 +385,10 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
                 f.writelines(json.dumps(h) + "\n" for h in history)
     bar.close()
     _plot(history, out / "loss.png")
-    final, _ = load_checkpoint(out / "pointer.pt")
-    leg = time.perf_counter() - t0
+    final, leg = load_checkpoint(out / "pointer.pt")[0], time.perf_counter() - t0
     report = {"train_wall_s": round(spent + leg, 1), "leg_wall_s": round(leg, 1), "legs": len(made_by["commands"]),
-              "steps": step, "vocab": vocab,
-              "made_by": made_by, "splits": {"validation": evaluate(final, val_items, cfg.n_points)}}
+              "steps": step, "vocab": vocab, "made_by": made_by,
+              "splits": {"validation": evaluate(final, val_items, cfg.n_points)}}
     for name, load in eval_sets.items():
         report["splits"][name] = evaluate(final, _items(load(), cfg.image_size, cfg.stride), cfg.n_points)
     (out / "report.json").write_text(json.dumps(report, indent=2))
