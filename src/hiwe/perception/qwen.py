@@ -35,8 +35,29 @@ FAMILIES: dict[str, tuple[str, str, str | None]] = {
     "qwen3_vl": ("Qwen3VLForConditionalGeneration", "norm1000", None),
     "qwen3_vl_moe": ("Qwen3VLMoeForConditionalGeneration", "norm1000", None),
 }
+#: the ``<|image_pad|>`` token id of every Qwen2/2.5/3-VL tokenizer
+_IDS_IMAGE_PAD = 151655
 _THINK = re.compile(r"<think>.*?</think>", re.DOTALL)
 _END_TOKENS = ("<|im_end|>", "<|endoftext|>")
+
+
+def set_pixel_bounds(processor: Any, min_pixels: int | None, max_pixels: int | None) -> None:
+    """Set a Qwen-VL image processor's resize bounds (pixels); newer processors keep them in ``size`` as well,
+    where they must be set too. None leaves a bound as it is."""
+    size = dict(getattr(processor, "size", None) or {})
+    if min_pixels is not None:
+        processor.min_pixels, size["shortest_edge"] = min_pixels, min_pixels
+    if max_pixels is not None:
+        processor.max_pixels, size["longest_edge"] = max_pixels, max_pixels
+    if size:
+        processor.size = size
+
+
+def mm_token_types(input_ids: Any) -> Any:
+    """(B, L) int tensor: 1 at image-placeholder tokens, 0 elsewhere: the ``mm_token_type_ids`` transformers 5's
+    Qwen-VL models need to give image tokens their 3D (M-RoPE) positions; without it, generation quietly falls
+    back to 1D text positions for the image (the model then sees a scrambled image layout)."""
+    return (input_ids == _IDS_IMAGE_PAD).int()
 
 
 def chat_text(prompt: str, n_image_tokens: int, system: str | None) -> str:
@@ -94,8 +115,6 @@ class QwenPointer(VLMPointer):
         if cls is None:
             raise ConfigError(f"qwen pointer: transformers {transformers.__version__} has no {family[0]} "
                               f"({config.model_type}); install a version that does")
-        self.family, self.convention = config.model_type, family[1]
-        self.system_prompt = family[2] if system_prompt == "auto" else (system_prompt or None)
         if device == "auto":
             device = "cuda" if torch.cuda.is_available() else "cpu"
         if dtype == "auto":
@@ -104,23 +123,39 @@ class QwenPointer(VLMPointer):
             torch_dtype = getattr(torch, dtype, None)
             if not isinstance(torch_dtype, torch.dtype):
                 raise ConfigError(f"qwen pointer: unknown dtype {dtype!r} (float32, bfloat16, float16, auto)")
-        self._torch = torch
-        self.device = device
-        self.model = cls.from_pretrained(path, dtype=torch_dtype, local_files_only=True).to(device).eval()
-        self.tokenizer = transformers.AutoTokenizer.from_pretrained(path, local_files_only=True)
+        model_ = cls.from_pretrained(path, dtype=torch_dtype, local_files_only=True).to(device).eval()
+        tokenizer = transformers.AutoTokenizer.from_pretrained(path, local_files_only=True)
         overrides = {k: v for k, v in (("min_pixels", min_pixels), ("max_pixels", max_pixels)) if v is not None}
-        self.image_processor = Qwen2VLImageProcessorPil.from_pretrained(path, local_files_only=True, **overrides)
-        if overrides:  # newer processors keep the bounds in ``size``; the override must win there too
-            size = dict(getattr(self.image_processor, "size", None) or {})
-            if "min_pixels" in overrides:
-                size["shortest_edge"] = overrides["min_pixels"]
-            if "max_pixels" in overrides:
-                size["longest_edge"] = overrides["max_pixels"]
-            self.image_processor.size = size
+        processor = Qwen2VLImageProcessorPil.from_pretrained(path, local_files_only=True, **overrides)
+        set_pixel_bounds(processor, overrides.get("min_pixels"), overrides.get("max_pixels"))
+        self._attach(model_, tokenizer, processor, config.model_type, device=device, system_prompt=system_prompt,
+                     max_new_tokens=max_new_tokens, temperature=temperature, seed=seed, where=str(path))
+
+    @classmethod
+    def from_loaded(cls, model: Any, tokenizer: Any, image_processor: Any, family: str, *, n_points: int = 5,
+                    device: str = "cpu", max_new_tokens: int = 256) -> QwenPointer:
+        """A pointer around a model already in memory (the trainer's periodic evaluation); same prompt, decoding
+        and parsing as a checkpoint loaded from disk. ``family``: its ``model_type``."""
+        if family not in FAMILIES:
+            raise ConfigError(f"qwen pointer: unknown family {family!r}; supported: {', '.join(FAMILIES)}")
+        self = cls.__new__(cls)
+        VLMPointer.__init__(self, n_points=n_points)
+        self._attach(model, tokenizer, image_processor, family, device=device, system_prompt="auto",
+                     max_new_tokens=max_new_tokens, temperature=0.0, seed=0, where="the model in memory")
+        return self
+
+    def _attach(self, model: Any, tokenizer: Any, image_processor: Any, family: str, *, device: str,
+                system_prompt: str, max_new_tokens: int, temperature: float, seed: int, where: str) -> None:
+        import torch
+
+        self._torch = torch
+        self.family, self.convention = family, FAMILIES[family][1]
+        self.system_prompt = FAMILIES[family][2] if system_prompt == "auto" else (system_prompt or None)
+        self.device, self.model, self.tokenizer, self.image_processor = device, model, tokenizer, image_processor
         unk = self.tokenizer.unk_token_id
         self._eos = [i for i in self.tokenizer.convert_tokens_to_ids(list(_END_TOKENS)) if i is not None and i != unk]
         if not self._eos:
-            raise ConfigError(f"qwen pointer: the tokenizer in {path} lacks the Qwen chat tokens {_END_TOKENS}")
+            raise ConfigError(f"qwen pointer: the tokenizer of {where} lacks the Qwen chat tokens {_END_TOKENS}")
         self.max_new_tokens = max_new_tokens
         self.temperature = temperature
         self.seed = seed
@@ -154,7 +189,8 @@ class QwenPointer(VLMPointer):
                 out = self.model.generate(
                     input_ids=enc["input_ids"].to(self.device), attention_mask=enc["attention_mask"].to(self.device),
                     pixel_values=feats["pixel_values"].to(self.device, dtype),
-                    image_grid_thw=feats["image_grid_thw"].to(self.device), **kwargs)
+                    image_grid_thw=feats["image_grid_thw"].to(self.device),
+                    mm_token_type_ids=mm_token_types(enc["input_ids"]).to(self.device), **kwargs)
         except torch.cuda.OutOfMemoryError as e:
             raise PointingError(f"qwen pointer: out of GPU memory on {self.device} ({e}); lower max_pixels") from e
         answer = self.tokenizer.decode(out[0, enc["input_ids"].shape[1]:], skip_special_tokens=False)
