@@ -12,6 +12,11 @@ command            what it does                                         its opti
 ``tasks``          the tasks and their instructions                     :class:`hiwe.commands.tasks.TasksConfig`
 ``data pointing``  the lite pointer's generated dataset                 :class:`hiwe.commands.lite.PointingDataConfig`
 ``train pointer``  the lite pointer's training run                      :class:`hiwe.perception.lite.TrainPointerConfig`
+``data build-      a PointVLM training mixture from a recipe             :class:`hiwe.commands.pointvlm.
+mixture``                                                               BuildMixtureConfig`
+``train pointvlm`` fine-tuning a Qwen-VL checkpoint on a mixture          :class:`hiwe.pointvlm.sft.TrainPointVLMConfig`
+``train data-      Table 3: build, train, evaluate each recipe           :class:`hiwe.pointvlm.table3.
+composition``                                                           DataCompositionConfig`
 =================  ===================================================  ================================================
 
 The options come from the configuration dataclasses through :func:`hiwe.config.parse` (tyro): the same names
@@ -62,6 +67,14 @@ COMMANDS: dict[str, Command] = {
                              "hiwe.commands.lite:PointingDataConfig", "hiwe.commands.lite:cmd_data_pointing"),
     "train pointer": Command("train the lite pointer on a pointing dataset (CPU, resumable, report)",
                              "hiwe.perception.lite.train:TrainPointerConfig", "hiwe.commands.lite:cmd_train_pointer"),
+    "data build-mixture": Command("build a PointVLM training mixture (sharded JSONL + manifest) from a recipe",
+                                  "hiwe.commands.pointvlm:BuildMixtureConfig",
+                                  "hiwe.commands.pointvlm:cmd_build_mixture"),
+    "train pointvlm": Command("fine-tune a Qwen-VL checkpoint on a mixture (LoRA or full, resumable)",
+                              "hiwe.pointvlm.sft:TrainPointVLMConfig", "hiwe.commands.pointvlm:cmd_train_pointvlm"),
+    "train data-composition": Command("Table 3: build, train, evaluate each data recipe (GPU; --dry_run prints)",
+                                      "hiwe.pointvlm.table3:DataCompositionConfig",
+                                      "hiwe.pointvlm.table3:cmd_data_composition"),
 }
 
 

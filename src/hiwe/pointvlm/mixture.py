@@ -18,8 +18,8 @@ A recipe (``recipes/paper.yaml`` is the paper's; ``no_vqa``, ``no_lvis``, ``no_p
 Each source's readers are :mod:`hiwe.pointvlm.readers`'. ``count`` draws that many records uniformly (a seeded
 reservoir over the source's stream, so memory holds only the draw); a source with fewer records is upsampled with
 replacement to its count, and the manifest says so. ``weight`` shares ``total`` less the explicit counts among
-the weighted sources in proportion (largest remainders rounded up, so the shares add up to it exactly). ``count: all`` takes every record once. ``${data_root}`` is
-replaced by ``--data_root``.
+the weighted sources in proportion (largest remainders rounded up, so the shares add up to it exactly).
+``count: all`` takes every record once. ``${data_root}`` is replaced by ``--data_root``.
 
 Output::
 

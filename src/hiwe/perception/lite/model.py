@@ -3,11 +3,12 @@ name it knows, whether the instruction asks for it and where it is in the image.
 
 - **Text** (:class:`TextEncoder`): words and character trigrams of the lower-cased text hashed into
   ``text_buckets`` buckets, an embedding bag (mean), trained from scratch on the generated instructions with word
-  dropout; with ``text="minilm+hashed"`` (the shipped checkpoint) plus a learned projection of the text's frozen
-  pretrained sentence embedding (all-MiniLM-L6-v2, :mod:`hiwe.perception.lite.sentence`), so that a paraphrase
-  is understood through what the pretrained encoder knows of its words, not only through the words and trigrams it
-  shares with the training phrasings. In training the hashed part of a row is dropped with probability
-  ``sentence_only`` so that the sentence embedding alone must carry the instruction. Then two linear layers.
+  dropout; with ``text="minilm+hashed"`` (an option, not the shipped checkpoint's) plus a learned projection of
+  the text's frozen pretrained sentence embedding (all-MiniLM-L6-v2, :mod:`hiwe.perception.lite.sentence`), so
+  that a paraphrase is understood through what the pretrained encoder knows of its words, not only through the
+  words and trigrams it shares with the training phrasings. In training the hashed part of a row is then dropped
+  with probability ``sentence_only`` so that the sentence embedding alone must carry the instruction. Then two
+  linear layers.
 - **Relevance**: from the instruction's embedding alone, one logit per name of the vocabulary (the answer names
   seen in training): which objects the answer must name. Multi-label (sigmoid).
 - **Where** (:class:`LitePointNet`): a 4-stage convolutional encoder (stride 8) of the image resized to
