@@ -193,21 +193,26 @@ def lerobot(root: Path, episodes: int = 2, frames: int = 4) -> Path:
     return root
 
 
-def hiwe_split(root: Path, n: int = 6, size: int = 48) -> Path:
-    """A hiwe-pointing split of ``n`` synthetic samples (a bright square on grey), written by the project's own
-    writer, then one data.jsonl line broken."""
+def hiwe_split(root: Path, n: int = 6, size: int = 48, corners: bool = False) -> Path:
+    """A hiwe-pointing split of ``n`` synthetic samples (a red or blue 12-pixel square on grey, at a random place,
+    asked as "Point at the red block number 3.", or with ``corners`` in one of the four corners, each corner its own
+    kind of object: "Point at the red brick."), written by the project's own writer."""
     from hiwe.perception.lite.samples import PointingSample, write_dataset
 
     rng = np.random.default_rng(0)
+    quarters = [(6, 6), (size - 18, 6), (6, size - 18), (size - 18, size - 18)]
     samples = []
     for i in range(n):
         img = np.full((size, size, 3), 90, np.uint8)
-        u, v = (int(x) for x in rng.integers(4, size - 16, 2))
+        u, v = quarters[(i // 2) % 4] if corners else (int(x) for x in rng.integers(4, size - 16, 2))
         img[v:v + 12, u:u + 12] = (220, 40, 40) if i % 2 else (40, 40, 220)
         mask = np.zeros((size, size), bool)
         mask[v:v + 12, u:u + 12] = True
         name = "red block" if i % 2 else "blue block"
-        samples.append(PointingSample(image=img, instruction=f"Point at the {name} number {i}.",
+        if corners:  # each corner its own kind of object: the answer's name then tells where its points go
+            name = f"{'red' if i % 2 else 'blue'} {('block', 'cube', 'brick', 'tile')[(i // 2) % 4]}"
+        instruction = f"Point at the {name}." if corners else f"Point at the {name} number {i}."
+        samples.append(PointingSample(image=img, instruction=instruction,
                                       targets={name: mask}, kind="refer", category="name", source=f"synthetic {i}"))
     write_dataset(root, samples, version="test")
     return root

@@ -85,10 +85,13 @@ class Encoder:
 
 
 def collate(examples: list[dict], pad_id: int) -> dict:
-    """A padded batch: ``input_ids``, ``attention_mask``, ``mm_token_type_ids``, ``labels`` (B, L) and the images'
-    ``pixel_values``
-    (concatenated patches) and ``image_grid_thw`` (B, 3)."""
+    """A left-padded batch (every sequence ends at the last position, so the supervised answers lie in the last
+    ``keep`` positions): ``input_ids``, ``attention_mask``, ``mm_token_type_ids``, ``labels`` (B, L), the images'
+    ``pixel_values`` (concatenated patches) and ``image_grid_thw`` (B, 3), and ``keep`` (int): the positions from the
+    first supervised label to the end, plus one (the logits the loss needs, :func:`answer_loss`)."""
     import torch
+
+    from hiwe.perception.qwen import mm_token_types
 
     longest = max(len(e["input_ids"]) for e in examples)
     ids = np.full((len(examples), longest), pad_id, np.int64)
@@ -96,12 +99,25 @@ def collate(examples: list[dict], pad_id: int) -> dict:
     mask = np.zeros((len(examples), longest), np.int64)
     for i, e in enumerate(examples):
         n = len(e["input_ids"])
-        ids[i, :n], labels[i, :n], mask[i, :n] = e["input_ids"], e["labels"], 1
-    from hiwe.perception.qwen import mm_token_types
-
+        ids[i, longest - n:], labels[i, longest - n:], mask[i, longest - n:] = e["input_ids"], e["labels"], 1
+    supervised = np.flatnonzero((labels != IGNORE).any(axis=0))
+    keep = longest - int(supervised[0]) + 1 if len(supervised) else 1
     input_ids = torch.from_numpy(ids)
     return {"input_ids": input_ids, "attention_mask": torch.from_numpy(mask),
-            "mm_token_type_ids": mm_token_types(input_ids),
-            "labels": torch.from_numpy(labels),
+            "mm_token_type_ids": mm_token_types(input_ids), "labels": torch.from_numpy(labels),
             "pixel_values": torch.cat([e["pixel_values"] for e in examples]),
-            "image_grid_thw": torch.cat([e["image_grid_thw"] for e in examples])}
+            "image_grid_thw": torch.cat([e["image_grid_thw"] for e in examples]), "keep": min(keep, longest)}
+
+
+def answer_loss(model, batch: dict):
+    """Mean cross-entropy over the supervised (answer) tokens of a :func:`collate` batch, computing the vocabulary
+    logits of the last ``keep`` positions only (with a 151,669-token vocabulary the logits of every prompt and
+    image position would dominate the step's time and memory)."""
+    import torch.nn.functional as F
+
+    inputs = {k: v for k, v in batch.items() if k not in ("labels", "keep")}
+    keep = batch["keep"]
+    logits = model(**inputs, logits_to_keep=keep).logits  # (B, keep, V): positions L - keep .. L - 1
+    labels = batch["labels"][:, -(keep - 1):] if keep > 1 else batch["labels"][:, :0]
+    return F.cross_entropy(logits[:, :-1].reshape(-1, logits.shape[-1]).float(), labels.reshape(-1),
+                           ignore_index=IGNORE)

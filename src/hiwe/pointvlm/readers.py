@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import json
 import re
-import zlib
 from collections import Counter
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -75,15 +74,13 @@ def _image(path: Path, report: ReadReport, what: str) -> tuple[int, int] | None:
         return None
 
 
-def _rng(seed: int, key: str) -> np.random.Generator:
-    return np.random.default_rng([seed, zlib.crc32(key.encode())])
-
-
-def mask_points(mask: np.ndarray, n: int, seed: int, key: str) -> np.ndarray:
-    """(<= n, 2) pixels spread inside ``mask`` (farthest-point sampling from a seeded start, eroded by a pixel
-    where that leaves ``n``); empty for an empty mask."""
-    pts = spread_points(mask, n, 1, _rng(seed, key))
-    return pts if len(pts) >= n else spread_points(mask, n, 0, _rng(seed, key))
+def mask_points(mask: np.ndarray, n: int, seed: int = 0, key: str = "") -> np.ndarray:
+    """(<= n, 2) pixels spread inside ``mask``: farthest-point sampling from the pixel nearest its centroid (as the
+    oracle pointer), eroded by a pixel where that leaves ``n``; empty for an empty mask. A function of the mask
+    alone (``seed`` and ``key`` are unused), so the same object in the same image always gets the same answer: a
+    seeded random start would give identical questions different answers, an irreducible loss."""
+    pts = spread_points(mask, n, 1)
+    return pts if len(pts) >= n else spread_points(mask, n, 0)
 
 
 def _json_records(path: Path) -> list:

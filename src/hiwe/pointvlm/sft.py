@@ -169,7 +169,7 @@ def train_pointvlm(cfg: TrainPointVLMConfig, *, command: str = "") -> dict:
     from transformers.models.qwen2_vl import Qwen2VLImageProcessorPil
 
     from hiwe.perception.qwen import FAMILIES, set_pixel_bounds
-    from hiwe.pointvlm.batches import Encoder, collate
+    from hiwe.pointvlm.batches import Encoder, answer_loss, collate
     from hiwe.pointvlm.evaluate import evaluate_records
     from hiwe.pointvlm.mixture import read_mixture
 
@@ -278,9 +278,9 @@ def train_pointvlm(cfg: TrainPointVLMConfig, *, command: str = "") -> dict:
             skipped += cfg.batch - len(examples)
             if not examples:
                 continue
-            batch = {k: v.to(accelerator.device) for k, v in collate(examples, pad).items()}
+            batch = {k: v.to(accelerator.device) if hasattr(v, "to") else v for k, v in collate(examples, pad).items()}
             with accelerator.accumulate(model):
-                loss = model(**batch).loss
+                loss = answer_loss(model, batch)
                 accelerator.backward(loss)
                 opt.step()
                 sched.step()
