@@ -35,7 +35,7 @@ def test_free_space_uses_the_straight_segment(bare_world):
     traj = plan_joint_path(c, HOME_Q, q_goal)
     assert traj.planner == "linear-joint"
     np.testing.assert_array_equal(traj.q[0], HOME_Q)
-    np.testing.assert_array_equal(traj.q[-1], q_goal)
+    np.testing.assert_allclose(traj.q[-1], q_goal, rtol=0, atol=1e-12)  # to the last bit on one CPU, not on another
     assert _max_step(traj.q) <= 0.02 + 1e-12
 
 
