@@ -107,10 +107,10 @@ class _Videos:
             r.close()
 
 
-def read_lerobot(path, name: str, report: ReadReport, *, n_points: int = 5, seed: int = 0, camera: str | None = None,
+def read_lerobot(path, name: str, report: ReadReport, *, n_points: int = 5, camera: str | None = None,
                  stride: int = 0, question: str = DEFAULT_QUESTION, points: str | None = None,
                  cache_dir: str | None = None) -> Iterator[Record]:
-    """Records of a LeRobot v3 dataset (see the module docstring). ``n_points`` and ``seed`` are unused (the
+    """Records of a LeRobot v3 dataset (see the module docstring). ``n_points`` is unused (the
     annotations' points are taken as given)."""
     import pyarrow.parquet as pq
     from PIL import Image

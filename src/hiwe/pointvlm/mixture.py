@@ -198,7 +198,7 @@ def build_mixture(recipe: Recipe, output_dir: str | Path, *, command: str = "", 
         options = dict(spec.options)
         if spec.reader == "lerobot":
             options.setdefault("cache_dir", str(out / "images"))
-        stream = table[spec.reader](spec.path, spec.name, report, n_points=recipe.n_points, seed=recipe.seed,
+        stream = table[spec.reader](spec.path, spec.name, report, n_points=recipe.n_points,
                                     **options)
         rng = np.random.default_rng([recipe.seed, zlib.crc32(spec.name.encode())])
         if progress:

@@ -24,7 +24,7 @@ reader         layout read
                most frequent answer per record.
 =============  =====================================================================================================
 
-Every reader takes ``(path, name, report, *, n_points, seed, **options)``; a missing or unreadable image, an empty
+Every reader takes ``(path, name, report, *, n_points, **options)``; a missing or unreadable image, an empty
 mask, a malformed record or an unparseable answer is counted in ``report`` under its reason and skipped. A path
 that is not the source's layout at all is a :class:`~hiwe.errors.ConfigError` (nothing to count).
 """
@@ -74,11 +74,11 @@ def _image(path: Path, report: ReadReport, what: str) -> tuple[int, int] | None:
         return None
 
 
-def mask_points(mask: np.ndarray, n: int, seed: int = 0, key: str = "") -> np.ndarray:
+def mask_points(mask: np.ndarray, n: int) -> np.ndarray:
     """(<= n, 2) pixels spread inside ``mask``: farthest-point sampling from the pixel nearest its centroid (as the
     oracle pointer), eroded by a pixel where that leaves ``n``; empty for an empty mask. A function of the mask
-    alone (``seed`` and ``key`` are unused), so the same object in the same image always gets the same answer: a
-    seeded random start would give identical questions different answers, an irreducible loss."""
+    alone, so the same object in the same image always gets the same answer: a seeded random start would give
+    identical questions different answers, an irreducible loss."""
     pts = spread_points(mask, n, 1)
     return pts if len(pts) >= n else spread_points(mask, n, 0)
 
@@ -121,13 +121,13 @@ def _strip_tag(text: str) -> str:
     return text.replace(IMAGE_TAG, "").strip()
 
 
-def read_robopoint(path, name: str, report: ReadReport, *, n_points: int = 5, seed: int = 0,
-                   image_root: str | None = None) -> Iterator[Record]:
-    """RoboPoint point records (see the module docstring); ``image_root``: where ``image`` paths are relative to
-    (default: the JSON file's directory)."""
+def _conversations(path, kind: str, name: str, report: ReadReport, image_root: str | None, no_image: str
+                   ) -> Iterator[tuple[int, dict, str, list[tuple[str, str]], Path]]:
+    """(index, record, where, turns, image file) of a LLaVA-style JSON / JSONL file's records that have valid turns
+    and an image field (the others counted: ``malformed record``, or ``no_image`` without an image)."""
     path = Path(path).expanduser()
     if not path.is_file():
-        raise ConfigError(f"robopoint source {name!r}: no file {path}")
+        raise ConfigError(f"{kind} source {name!r}: no file {path}")
     root = Path(image_root).expanduser() if image_root else path.parent
     for i, rec in enumerate(_json_records(path)):
         where = f"{path.name} record {i}"
@@ -135,9 +135,17 @@ def read_robopoint(path, name: str, report: ReadReport, *, n_points: int = 5, se
         if turns is None:
             continue
         if not isinstance(rec.get("image"), str):
-            report.skip("malformed record", f"{where}: no image")
+            report.skip(no_image, where)
             continue
-        size = _image(root / rec["image"], report, where)
+        yield i, rec, where, turns, root / rec["image"]
+
+
+def read_robopoint(path, name: str, report: ReadReport, *, n_points: int = 5,
+                   image_root: str | None = None) -> Iterator[Record]:
+    """RoboPoint point records (see the module docstring); ``image_root``: where ``image`` paths are relative to
+    (default: the JSON file's directory)."""
+    for i, rec, where, turns, image in _conversations(path, "robopoint", name, report, image_root, "malformed record"):
+        size = _image(image, report, where)
         if size is None:
             continue
         for k, (human, gpt) in enumerate(turns):
@@ -151,11 +159,11 @@ def read_robopoint(path, name: str, report: ReadReport, *, n_points: int = 5, se
                 report.skip("no point answer", f"{where} turn {k}: {gpt[:60]!r}")
                 continue
             report["kept"] += 1
-            yield Record(id=f"{rec.get('id', i)}#{k}", source=name, image=str(root / rec["image"]), image_size=size,
+            yield Record(id=f"{rec.get('id', i)}#{k}", source=name, image=str(image), image_size=size,
                          instruction=ROBOPOINT_TAIL.sub("", _strip_tag(human)), points={"object": pts})
 
 
-def read_coco(path, name: str, report: ReadReport, *, n_points: int = 5, seed: int = 0,
+def read_coco(path, name: str, report: ReadReport, *, n_points: int = 5,
               image_root: str | None = None, min_area: float = 1.0) -> Iterator[Record]:
     """COCO / LVIS instance annotations -> point records (see the module docstring); ``image_root``: the image
     directory (default: the annotation file's); ``min_area``: masks with fewer pixels count as empty."""
@@ -208,7 +216,7 @@ def read_coco(path, name: str, report: ReadReport, *, n_points: int = 5, seed: i
                 except Exception as e:  # noqa: BLE001 - a broken polygon or RLE is a malformed record
                     report.skip("malformed record", f"annotation {a.get('id')}: segmentation: {type(e).__name__}")
             key = f"{img['id']}/{cat}"
-            pts = mask_points(mask, n_points, seed, key) if mask.sum() >= min_area else np.zeros((0, 2))
+            pts = mask_points(mask, n_points) if mask.sum() >= min_area else np.zeros((0, 2))
             if not len(pts):
                 report.skip("empty mask", f"image {img['id']} category {cats[cat]!r}")
                 continue
@@ -218,7 +226,7 @@ def read_coco(path, name: str, report: ReadReport, *, n_points: int = 5, seed: i
 
 
 def _mask_record(name: str, report: ReadReport, rid: str, image: Path, instruction: str,
-                 masks: dict[str, tuple[Path, str | None, float]], n_points: int, seed: int) -> Record | None:
+                 masks: dict[str, tuple[Path, str | None, float]], n_points: int) -> Record | None:
     size = _image(image, report, rid)
     if size is None:
         return None
@@ -232,7 +240,7 @@ def _mask_record(name: str, report: ReadReport, rid: str, image: Path, instructi
         if mask.shape != (size[1], size[0]):
             report.skip("malformed record", f"{rid}: mask {mask.shape} vs image {size}")
             return None
-        pts = mask_points(mask, n_points, seed, f"{rid}/{obj}")
+        pts = mask_points(mask, n_points)
         if not len(pts):
             report.skip("empty mask", f"{rid}: {obj!r}")
             return None
@@ -243,7 +251,7 @@ def _mask_record(name: str, report: ReadReport, rid: str, image: Path, instructi
                   masks=specs)
 
 
-def read_hiwe(path, name: str, report: ReadReport, *, n_points: int = 5, seed: int = 0) -> Iterator[Record]:
+def read_hiwe(path, name: str, report: ReadReport, *, n_points: int = 5) -> Iterator[Record]:
     """One split directory of ``hiwe data pointing`` -> point records with their masks."""
     root = Path(path).expanduser()
     data = root / "data.jsonl"
@@ -260,12 +268,12 @@ def read_hiwe(path, name: str, report: ReadReport, *, n_points: int = 5, seed: i
         except (json.JSONDecodeError, KeyError, TypeError, OSError, ValueError) as e:
             report.skip("malformed record", f"data.jsonl line {i + 1}: {type(e).__name__}: {e}")
             continue
-        out = _mask_record(name, report, str(rec.get("id", i)), image, instruction, masks, n_points, seed)
+        out = _mask_record(name, report, str(rec.get("id", i)), image, instruction, masks, n_points)
         if out is not None:
             yield out
 
 
-def read_roborefit(path, name: str, report: ReadReport, *, n_points: int = 5, seed: int = 0,
+def read_roborefit(path, name: str, report: ReadReport, *, n_points: int = 5,
                    split: str = "train") -> Iterator[Record]:
     """RoboRefIt ``split`` -> point records named by their expression, masks kept."""
     from hiwe.perception.datasets import _roborefit_root
@@ -289,12 +297,12 @@ def read_roborefit(path, name: str, report: ReadReport, *, n_points: int = 5, se
             report.skip("missing mask", f"{ann.name} record {i}: {rec['mask_path']}")
             continue
         out = _mask_record(name, report, f"{split}/{i}", find(rec["rgb_path"]), text,
-                           {text: (mask_file, None, 0.0)}, n_points, seed)
+                           {text: (mask_file, None, 0.0)}, n_points)
         if out is not None:
             yield out
 
 
-def read_where2place(path, name: str, report: ReadReport, *, n_points: int = 5, seed: int = 0,
+def read_where2place(path, name: str, report: ReadReport, *, n_points: int = 5,
                      questions: str = "point_questions.jsonl") -> Iterator[Record]:
     """Where2Place questions -> point records (the free space is named ``free space``), masks kept."""
     root = Path(path).expanduser()
@@ -314,39 +322,28 @@ def read_where2place(path, name: str, report: ReadReport, *, n_points: int = 5, 
         image = next((p for p in (root / "images" / q["image"], root / q["image"]) if p.is_file()),
                      root / "images" / q["image"])
         out = _mask_record(name, report, str(qid), image, ROBOPOINT_TAIL.sub("", q["text"]).strip(),
-                           {"free space": (mask, None, 127.5)}, n_points, seed)
+                           {"free space": (mask, None, 127.5)}, n_points)
         if out is not None:
             yield out
 
 
-def read_llava(path, name: str, report: ReadReport, *, n_points: int = 5, seed: int = 0,
+def read_llava(path, name: str, report: ReadReport, *, n_points: int = 5,
                image_root: str | None = None) -> Iterator[Record]:
     """LLaVA-style conversations -> vqa records (text-only records and records with several images skipped)."""
-    path = Path(path).expanduser()
-    if not path.is_file():
-        raise ConfigError(f"llava source {name!r}: no file {path}")
-    root = Path(image_root).expanduser() if image_root else path.parent
-    for i, rec in enumerate(_json_records(path)):
-        where = f"{path.name} record {i}"
-        turns = _turns(rec, report, where)
-        if turns is None:
-            continue
-        if not isinstance(rec.get("image"), str):
-            report.skip("no image", where)
-            continue
+    for i, rec, where, turns, image in _conversations(path, "llava", name, report, image_root, "no image"):
         tags = sum(h.count(IMAGE_TAG) for h, _ in turns) + sum(g.count(IMAGE_TAG) for _, g in turns)
         if tags != 1 or IMAGE_TAG not in turns[0][0]:
             report.skip("malformed record", f"{where}: {tags} image tags (one, in the first question, expected)")
             continue
-        size = _image(root / rec["image"], report, where)
+        size = _image(image, report, where)
         if size is None:
             continue
         report["kept"] += 1
-        yield Record(id=str(rec.get("id", i)), source=name, image=str(root / rec["image"]), image_size=size,
+        yield Record(id=str(rec.get("id", i)), source=name, image=str(image), image_size=size,
                      kind="vqa", turns=[(_strip_tag(h), g.strip()) for h, g in turns])
 
 
-def read_tdiuc(path, name: str, report: ReadReport, *, n_points: int = 5, seed: int = 0,
+def read_tdiuc(path, name: str, report: ReadReport, *, n_points: int = 5,
                split: str = "train") -> Iterator[Record]:
     """TDIUC ``split`` (train or val) -> vqa records of one question and its most frequent answer."""
     root = Path(path).expanduser()

@@ -31,7 +31,7 @@ from typing import Literal
 import numpy as np
 
 from hiwe.errors import ConfigError
-from hiwe.perception.formats import CoordFrame
+from hiwe.perception.formats import _SCALE, CoordFrame
 from hiwe.perception.parse import format_object_points
 from hiwe.perception.vlm import DEFAULT_PROMPT, clean_name, fill_prompt, smart_resize
 
@@ -107,7 +107,7 @@ def from_pixels(points: np.ndarray, coords: CoordFrame, image_size: tuple[int, i
         sw, sh = coords.size or image_size
         out, top = xy * np.array([sw / w, sh / h]), np.array([sw - 1, sh - 1])
     else:
-        scale = {"norm1": 1.0, "norm1000": 1000.0, "percent": 100.0}[coords.kind]
+        scale = _SCALE[coords.kind]
         out, top = xy / np.array([w, h]) * scale, np.array([scale, scale])
     return np.clip(np.rint(out), 0, top)
 

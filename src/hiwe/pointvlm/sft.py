@@ -223,7 +223,7 @@ def train_pointvlm(cfg: TrainPointVLMConfig, *, command: str = "") -> dict:
         accelerator.state.deepspeed_plugin.deepspeed_config["train_micro_batch_size_per_gpu"] = cfg.batch
     model, opt, sched = accelerator.prepare(model, opt, sched)
     encoder = Encoder(tokenizer, processor, FAMILIES[config.model_type][2], cfg.max_length)
-    pad = tokenizer.pad_token_id if tokenizer.pad_token_id is not None else encoder.tokenizer.eos_token_id
+    pad = tokenizer.pad_token_id if tokenizer.pad_token_id is not None else tokenizer.eos_token_id
     step, epoch, cursor, history, skipped, spent = 0, 0, 0, [], 0, 0.0
     if state is not None:
         accelerator.load_state(str(out / "checkpoint-last"))
