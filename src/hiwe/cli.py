@@ -17,6 +17,7 @@ mixture``                                                               BuildMix
 ``train pointvlm`` fine-tuning a Qwen-VL checkpoint on a mixture          :class:`hiwe.pointvlm.sft.TrainPointVLMConfig`
 ``train data-      Table 3: build, train, evaluate each recipe           :class:`hiwe.pointvlm.table3.
 composition``                                                           DataCompositionConfig`
+``collect``        successful episodes recorded as demonstrations        :class:`hiwe.demos.collect.CollectConfig`
 =================  ===================================================  ================================================
 
 The options come from the configuration dataclasses through :func:`hiwe.config.parse` (tyro): the same names
@@ -75,6 +76,8 @@ COMMANDS: dict[str, Command] = {
     "train data-composition": Command("Table 3: build, train, evaluate each data recipe (GPU; --dry_run prints)",
                                       "hiwe.pointvlm.table3:DataCompositionConfig",
                                       "hiwe.pointvlm.table3:cmd_data_composition"),
+    "collect": Command("record successful episodes as demonstrations (LeRobot v3, RLBench, robomimic; resumable)",
+                       "hiwe.demos.collect:CollectConfig", "hiwe.demos.collect:cmd_collect"),
 }
 
 

@@ -142,6 +142,7 @@ class HiWEAgent:
         instruction: str | None = None,
         on_frame: Callable[[np.ndarray], None] | None = None,
         frame_every: int = 25,
+        on_step: Callable[[object], None] | None = None,
     ) -> tuple[EpisodeResult, EpisodeArtefacts]:
         """Reset ``env`` with ``seed`` and run one episode.
 
@@ -150,6 +151,8 @@ class HiWEAgent:
             seed: episode seed (scene, planner and motion sampling).
             instruction: overrides the task's sampled instruction (a user's own wording).
             on_frame: receives a front-camera RGB frame every ``frame_every`` physics steps (video).
+            on_step: called with the world once after the reset and after every physics step of the motion
+                (demonstration recording, :class:`hiwe.demos.episode.Recorder`).
 
         Returns:
             (result, artefacts): what each stage reached produced (the fields of stages not reached stay None).
@@ -164,9 +167,18 @@ class HiWEAgent:
         sim_t0 = env.world.data.time
         world = env.world
 
+        calls = 0
+
         def frame_cb(w) -> None:
-            if on_frame is not None:
+            nonlocal calls
+            calls += 1
+            if on_step is not None:
+                on_step(w)
+            if on_frame is not None and (on_step is None or calls % frame_every == 0):
                 on_frame(w.render_rgb("front"))
+
+        if on_step is not None:
+            on_step(world)
 
         try:
             with timer(Stage.OBSERVE.value):
@@ -194,7 +206,8 @@ class HiWEAgent:
                 cloud = cloud_of() if grasp_steps(plan) else None
                 plan, grasps = refine_plan(plan, scene, cloud, self.hgm, rng)
             art.grasps, art.executed_plan = grasps, plan
-            self._execute(plan, env, rng, timer, frame_cb, frame_every, art, motion_scene)
+            self._execute(plan, env, rng, timer, frame_cb, 1 if on_step is not None else frame_every, art,
+                          motion_scene)
         except HiWEError as e:
             failure = failure_from_exception(e)
         with timer(Stage.EVALUATE.value):

@@ -270,3 +270,14 @@ def actuate_gripper(
     if on_step is not None and steps % frame_every != 0:
         on_step(world)
     return steps * dt
+
+
+def hold(world: World, seconds: float, *, on_step: Callable[[World], None] | None = None,
+         frame_every: int = 10) -> None:
+    """Step ``world`` for ``seconds`` of simulated time with the arm and gripper set-points unchanged, calling
+    ``on_step(world)`` every ``frame_every`` physics steps (no-op for 0 s)."""
+    n = int(np.ceil(seconds / float(world.model.opt.timestep) - 1e-9)) if seconds > 0 else 0
+    for i in range(1, n + 1):
+        world.step(1)
+        if on_step is not None and i % frame_every == 0:
+            on_step(world)

@@ -20,7 +20,7 @@ import numpy as np
 from hiwe.errors import ConfigError, MotionError
 from hiwe.geometry.rotations import gripper_rotation, pose
 from hiwe.motion.collision import CollisionChecker
-from hiwe.motion.executor import actuate_gripper, execute_trajectory
+from hiwe.motion.executor import actuate_gripper, execute_trajectory, hold
 from hiwe.motion.ik import solve_ik
 from hiwe.motion.planner import plan_joint_path, plan_linear_path
 from hiwe.sim.world import World
@@ -35,8 +35,13 @@ class MotionConfig:
     """rad/s"""
     rrt_timeout_s: float = 2.0
     """RRTConnect time limit per segment, s"""
+    hold_s: float = 0.0
+    """simulated seconds the arm holds still after each motion and gripper action (hiwe collect sets it so that
+    recorded frames see the arm at rest at every waypoint, as RLBench's demonstrations pause)"""
 
     def __post_init__(self) -> None:
+        if self.hold_s < 0:
+            raise ConfigError(f"--motion.hold_s must be >= 0, got {self.hold_s}")
         if not (self.max_joint_speed > 0 and self.rrt_timeout_s > 0):
             raise ConfigError(f"--motion.max_joint_speed and --motion.rrt_timeout_s must be > 0, got "
                               f"{self.max_joint_speed} and {self.rrt_timeout_s}")
@@ -120,6 +125,7 @@ def execute_plan(
             opening = step == GripperCommand.OPEN
             with tm("motion_execute"):
                 actuate_gripper(world, opening, on_step=on_step, frame_every=frame_every)
+                hold(world, cfg.hold_s, on_step=on_step, frame_every=frame_every)
             segments.append({"step": k + 1, "gripper": step.value, "width": round(world.finger_width(), 4)})
             with tm("motion_plan"):
                 scene.gripper_moved(world, opening, grasped)
@@ -149,6 +155,7 @@ def execute_plan(
         with tm("motion_execute"):
             execute_trajectory(world, traj, max_joint_speed=cfg.max_joint_speed, on_step=on_step,
                                frame_every=frame_every)
+            hold(world, cfg.hold_s, on_step=on_step, frame_every=frame_every)
         err = float(np.linalg.norm(world.tcp_pose()[:3, 3] - step.position))
         segments.append({
             "step": k + 1, "planner": traj.planner, "n": len(traj.q), "tcp_error_m": round(err, 4),

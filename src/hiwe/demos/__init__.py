@@ -1,0 +1,2 @@
+"""Demonstrations: record successful episodes (:mod:`hiwe.demos.collect`), their keyframes
+(:mod:`hiwe.demos.keyframes`), and the dataset formats policies train on (:mod:`hiwe.demos.export`)."""
