@@ -18,6 +18,7 @@ mixture``                                                               BuildMix
 ``train data-      Table 3: build, train, evaluate each recipe           :class:`hiwe.pointvlm.table3.
 composition``                                                           DataCompositionConfig`
 ``collect``        successful episodes recorded as demonstrations        :class:`hiwe.demos.collect.CollectConfig`
+``train bc``       the keyframe behaviour-cloning policy                :class:`hiwe.bc.train.TrainBCConfig`
 =================  ===================================================  ================================================
 
 The options come from the configuration dataclasses through :func:`hiwe.config.parse` (tyro): the same names
@@ -78,6 +79,8 @@ COMMANDS: dict[str, Command] = {
                                       "hiwe.pointvlm.table3:cmd_data_composition"),
     "collect": Command("record successful episodes as demonstrations (LeRobot v3, RLBench, robomimic; resumable)",
                        "hiwe.demos.collect:CollectConfig", "hiwe.demos.collect:cmd_collect"),
+    "train bc": Command("train the keyframe behaviour-cloning policy on demonstrations (CPU, resumable, report)",
+                        "hiwe.bc.train:TrainBCConfig", "hiwe.bc.train:cmd_train_bc"),
 }
 
 

@@ -11,6 +11,7 @@ import time
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -50,11 +51,18 @@ class AgentConfig:
     motion: MotionConfig = field(default_factory=MotionConfig)
     world: WorldModelConfig = field(default_factory=WorldModelConfig)
     sensors: SensorConfig = field(default_factory=SensorConfig)
+    policy: Literal["hiwe", "bc"] = "hiwe"
+    """hiwe: the pipeline of stages above; bc: a keyframe policy trained by hiwe train bc (--checkpoint)"""
+    checkpoint: str = ""
+    """--policy bc: the hiwe train bc output directory (or its policy.pt)"""
+    max_keyframes: int = 12
+    """--policy bc: keyframes executed before the episode is judged"""
 
     def agent(self) -> AgentConfig:
         """The agent part alone (a command's configuration extends this class with its own options)."""
         return AgentConfig(pointer=self.pointer, planner=self.planner, hgm=self.hgm, motion=self.motion,
-                           world=self.world, sensors=self.sensors)
+                           world=self.world, sensors=self.sensors, policy=self.policy, checkpoint=self.checkpoint,
+                           max_keyframes=self.max_keyframes)
 
     def check_suite(self, suite: str) -> None:
         """Refuse stage backends that do not model ``suite``'s scenes (the sensor-only world, the lite pointer).
@@ -62,6 +70,8 @@ class AgentConfig:
         Raises:
             ConfigError: naming the option that runs the suite.
         """
+        if self.policy == "bc":  # no pointer or world model runs; the policy checks its cameras when it starts
+            return
         self.world.check_suite(suite)
         self.pointer.check_suite(suite)
 
@@ -74,6 +84,16 @@ class AgentConfig:
         """
         check_sections([self.pointer], "pointer")
         check_sections([self.planner], "planner")
+
+
+def make_agent(config: AgentConfig | None = None):
+    """The agent ``config.policy`` names: a :class:`HiWEAgent`, or a :class:`hiwe.bc.policy.BCAgent`."""
+    config = config or AgentConfig()
+    if config.policy == "bc":
+        from hiwe.bc.policy import BCAgent
+
+        return BCAgent(config)
+    return HiWEAgent(config)
 
 
 class _Timer:

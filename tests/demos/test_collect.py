@@ -18,6 +18,13 @@ from hiwe.errors import ConfigError
 CAMS = ("front", "wrist")
 
 
+
+@pytest.fixture
+def episode(demo_episode):
+    """The recorded episode of the session's demo store (tests/conftest.py)."""
+    return demo_episode
+
+
 def _cfg(root, **kw) -> CollectConfig:
     base = dict(task="pick_and_lift", source="reference", image_size=32, cameras=CAMS, formats=(),
                 output_dir=str(root), progress=False)

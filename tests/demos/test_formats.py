@@ -18,6 +18,13 @@ from hiwe.demos.robomimic import read_robomimic, write_robomimic
 CAMS = ("front", "wrist")
 
 
+
+@pytest.fixture
+def episode(demo_episode):
+    """The recorded episode of the session's demo store (tests/conftest.py)."""
+    return demo_episode
+
+
 def _same(a: Episode, b: Episode, *, cameras: bool = True, depth_atol: float = 1e-4) -> None:
     assert (a.task, a.seed, a.instruction, a.source, a.fps) == (b.task, b.seed, b.instruction, b.source, b.fps)
     assert a.keyframes == b.keyframes and len(a) == len(b)

@@ -61,7 +61,7 @@ def timing_table(timings: dict[str, float], sim_time: float) -> str:
 def cmd_run(cfg: RunConfig) -> int:
     """``hiwe run``: one episode; prints the points, the plan, the timings and the outcome; saves the files."""
     from hiwe.artefacts import episode_record, write_episode_artefacts
-    from hiwe.pipeline import HiWEAgent
+    from hiwe.pipeline import make_agent
     from hiwe.suites import make_env
     from hiwe.viz import VideoRecorder
 
@@ -70,7 +70,7 @@ def cmd_run(cfg: RunConfig) -> int:
     out = Path(cfg.output_dir) / f"{prefix}{cfg.task}_seed{cfg.seed}"
     env = make_env(cfg.suite, cfg.task, grasp_mode=cfg.grasp_mode)
     try:
-        agent = HiWEAgent(cfg.agent())
+        agent = make_agent(cfg.agent())
         rec = VideoRecorder(fps=20) if cfg.video else None
         print(f"suite {cfg.suite}  task {cfg.task}  seed {cfg.seed}  pointer {cfg.pointer.backend}  planner "
               f"{cfg.planner.backend}  grasp mode {cfg.grasp_mode}", flush=True)

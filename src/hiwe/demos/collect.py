@@ -160,10 +160,10 @@ class _Runner:
                                  cameras=cfg.cameras or None)
         self.agent = None
         if cfg.source == "hiwe":
-            from hiwe.pipeline import HiWEAgent
+            from hiwe.pipeline import make_agent
 
             cfg.agent().check_suite(cfg.suite)
-            self.agent = HiWEAgent(cfg.agent())
+            self.agent = make_agent(cfg.agent())
 
     def run(self, seed: int):
         """(success, attempt fields, Episode or None)."""

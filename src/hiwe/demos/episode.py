@@ -192,9 +192,11 @@ class Recorder:
             return
         k = int(np.floor(t * self.fps + 1e-6))  # the grid point reached (captured within one physics step of it)
         self._next = k + 1
-        self._frames.append(self._capture(world, k / self.fps))
+        self._frames.append(self.capture(world, k / self.fps))
 
-    def _capture(self, world: Any, t: float) -> dict:
+    def capture(self, world: Any, t: float) -> dict:
+        """One frame of ``world`` now, stamped ``t``: the low-dimensional fields of :data:`LOW_DIM`, ``sim_state``,
+        and per camera ``rgb/<c>``, ``depth/<c>``, ``ext/<c>``."""
         d = world.data
         f: dict[str, Any] = {
             "time": t, "joint_positions": world.q, "joint_velocities": d.qvel[world.arm_dof].copy(),

@@ -98,9 +98,9 @@ class WorkerCache:
     def agent(self, cfg_hash: str, agent_dict: dict):
         if cfg_hash not in self.agents:
             from hiwe.config import from_dict
-            from hiwe.pipeline import AgentConfig, HiWEAgent
+            from hiwe.pipeline import AgentConfig, make_agent
 
-            self.agents[cfg_hash] = HiWEAgent(from_dict(AgentConfig, agent_dict))
+            self.agents[cfg_hash] = make_agent(from_dict(AgentConfig, agent_dict))
         return self.agents[cfg_hash]
 
     def close(self) -> None:
