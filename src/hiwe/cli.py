@@ -19,6 +19,8 @@ mixture``                                                               BuildMix
 composition``                                                           DataCompositionConfig`
 ``collect``        successful episodes recorded as demonstrations        :class:`hiwe.demos.collect.CollectConfig`
 ``train bc``       the keyframe behaviour-cloning policy                :class:`hiwe.bc.train.TrainBCConfig`
+``train data-      the data-scaling study: collect, train, evaluate, fit  :class:`hiwe.bc.study.DataScalingConfig`
+scaling``
 =================  ===================================================  ================================================
 
 The options come from the configuration dataclasses through :func:`hiwe.config.parse` (tyro): the same names
@@ -81,6 +83,8 @@ COMMANDS: dict[str, Command] = {
                        "hiwe.demos.collect:CollectConfig", "hiwe.demos.collect:cmd_collect"),
     "train bc": Command("train the keyframe behaviour-cloning policy on demonstrations (CPU, resumable, report)",
                         "hiwe.bc.train:TrainBCConfig", "hiwe.bc.train:cmd_train_bc"),
+    "train data-scaling": Command("the data-scaling study: demonstrations -> policies -> success vs. demos (resumable)",
+                                  "hiwe.bc.study:DataScalingConfig", "hiwe.bc.study:cmd_data_scaling"),
 }
 
 

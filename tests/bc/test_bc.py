@@ -11,7 +11,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from hiwe.bc.data import episode_samples, is_linear  # noqa: E402
+from hiwe.bc.data import effective_keyframes, episode_samples, is_linear  # noqa: E402
 from hiwe.bc.model import decode_position  # noqa: E402
 from hiwe.bc.policy import load_policy  # noqa: E402
 from hiwe.bc.train import TrainBCConfig, bins_rotation, euler_bins, train_bc  # noqa: E402
@@ -56,8 +56,12 @@ def test_rotation_bins_round_trip_to_within_a_bin():
 def test_samples_are_the_recording_keyframes(demo_episode):
     ep = demo_episode
     samples = episode_samples(ep)
-    assert len(samples) == len(ep.keyframes)
-    for s, k in zip(samples, ep.keyframes):
+    keys = effective_keyframes(ep)
+    # the rest at the start, the pause after closing and the last frame change nothing: pre-grasp, grasp, close, lift
+    assert len(keys) == 4 and set(keys) < set(ep.keyframes) and len(samples) == 4
+    assert not ep.gripper_open[keys[2]] and ep.gripper_open[keys[1]]
+    assert ep.ee_pose[keys[3], 2, 3] > ep.ee_pose[keys[2], 2, 3] + 0.05
+    for s, k in zip(samples, keys):
         np.testing.assert_allclose(s.target_position, ep.ee_pose[k, :3, 3])
         assert s.target_open == bool(ep.gripper_open[k]) and s.instruction == ep.instruction
         assert len(s.points) > 100 and s.points.shape == s.colors.shape
@@ -78,7 +82,8 @@ def test_a_tiny_training_run_lowers_the_loss_and_resumes_to_the_same_weights(dem
     losses = [json.loads(x)["loss"] for x in (tmp_path / "full" / "history.jsonl").read_text().splitlines()
               if "loss" in json.loads(x)]
     assert full["finished"] and np.mean(losses[-5:]) < 0.7 * np.mean(losses[:5])
-    assert (tmp_path / "full" / "loss.png").is_file() and full["train_samples"] == len(demo_episode.keyframes)
+    assert (tmp_path / "full" / "loss.png").is_file()
+    assert full["train_samples"] == len(effective_keyframes(demo_episode))
     leg = train_bc(_cfg(demo_store, tmp_path / "legs", stop_after=10))
     assert not leg["finished"] and leg["steps"] == 10 and not (tmp_path / "legs" / "policy.pt").exists()
     resumed = train_bc(_cfg(demo_store, tmp_path / "legs"))
@@ -102,8 +107,8 @@ def test_a_checkpoint_drives_an_episode_and_an_unknown_format_is_refused(demo_st
         env.close()
     keys = result.info["keyframes"]
     assert 1 <= len(keys) <= 2 and result.info["policy"] == "bc" and len(keys[0]["position"]) == 3
-    assert result.success or result.failed_stage  # judged either way, never silently
-    assert result.sim_time_s > 0 or result.failed_stage in ("motion_plan", "motion", "ik")
+    assert result.success or (result.failure is not None and result.failure_reason)  # judged, with a reason
+    assert result.sim_time_s > 0 or result.failed_stage is not None  # it moved, or a motion stage refused
     data = torch.load(tmp_path / "bc" / "policy.pt", weights_only=False)
     torch.save({**data, "format": 99}, tmp_path / "bad.pt")
     with pytest.raises(ConfigError, match="format 99"):

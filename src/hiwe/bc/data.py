@@ -3,8 +3,11 @@
 As in PerAct / RVT, the observations are those at the start of an episode and at each keyframe but the last; each
 is paired with the next keyframe: the TCP position (world frame, metres) and rotation it reaches, the gripper state
 there, and whether the demonstration's path to it was a straight line (the TCP stayed within ``LINEAR_TOL`` of
-the segment between the two poses: a linear move, allowed to touch objects). Only the robot's own records are
-read: the cameras' RGB-D and calibration, the joint state and gripper, the TCP pose, the instruction.
+the segment between the two poses: a linear move, allowed to touch objects). A keyframe that leaves the robot as
+the previous one did (TCP within ``SAME_POSITION`` and ``SAME_ROTATION_DEG``, gripper unchanged: the rest before
+the first move, the pause after a grasp) is skipped: from the same observation it would teach "stay". Only the
+robot's own records are read: the cameras' RGB-D and calibration, the joint state and gripper, the TCP pose, the
+instruction.
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ from hiwe.demos.episode import Episode
 
 #: a demonstrated path whose TCP stays this close to the straight segment is a linear move, metres
 LINEAR_TOL = 0.01
+#: a keyframe this close to the previous kept one (metres, degrees; same gripper state) is skipped
+SAME_POSITION, SAME_ROTATION_DEG = 0.005, 5.0
 
 
 @dataclass(frozen=True)
@@ -63,9 +68,24 @@ def is_linear(path: np.ndarray, tol: float = LINEAR_TOL) -> bool:
     return bool(np.max(np.linalg.norm(path - (a + s[:, None] * d), axis=1)) <= tol)
 
 
+def effective_keyframes(ep: Episode) -> list[int]:
+    """``ep``'s keyframes without those that leave the robot's TCP pose and gripper as the previous kept one (or
+    the first frame) did."""
+    kept, last = [], 0
+    for k in ep.keyframes:
+        a, b = ep.ee_pose[last], ep.ee_pose[k]
+        c = (np.trace(a[:3, :3].T @ b[:3, :3]) - 1) / 2
+        moved = (np.linalg.norm(b[:3, 3] - a[:3, 3]) > SAME_POSITION
+                 or np.degrees(np.arccos(np.clip(c, -1, 1))) > SAME_ROTATION_DEG)
+        if moved or ep.gripper_open[k] != ep.gripper_open[last]:
+            kept.append(k)
+            last = k
+    return kept
+
+
 def episode_samples(ep: Episode, cameras: tuple[str, ...] | None = None) -> list[Sample]:
-    """The keyframe samples of one demonstration (empty when it has no keyframes)."""
-    keys = list(ep.keyframes)
+    """The keyframe samples of one demonstration (empty when it has no effective keyframe)."""
+    keys = effective_keyframes(ep)
     if not keys:
         return []
     starts = [0, *keys[:-1]]

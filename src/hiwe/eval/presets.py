@@ -156,6 +156,10 @@ def _diff_label(agent: AgentConfig) -> str:
             out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
         return out
 
+    if agent.policy == "bc":  # no pointer, planner or world model runs: the trained policy and its motion checks
+        return (f"BC keyframe policy ({agent.checkpoint}; motions checked against the simulator scene: PRIVILEGED)"
+                + (f" [max_keyframes={agent.max_keyframes}]" if agent.max_keyframes != AgentConfig.max_keyframes
+                   else ""))
     now, default = flat(to_dict(agent)), flat(to_dict(AgentConfig()))
     named = ("pointer.backend", "planner.backend", "world.backend")
     diffs = [f"{k}={v}" for k, v in now.items() if default.get(k) != v and k not in named]
