@@ -77,10 +77,14 @@ def _language(key: str) -> bool:
 
 @pytest.mark.parametrize("family", FAMILIES)
 def test_training_lowers_the_loss_and_leaves_the_vision_encoder_bit_identical(tiny, mixtures, family, tmp_path):
+    schedule = "constant" if family == "qwen2_vl" else "cosine"
     report = train_pointvlm(_cfg(tiny, mixtures, family, tmp_path, max_steps=10, gradient_checkpointing=True,
-                                 lr=5e-3, projector_lr=5e-3))
-    losses = [h["loss"] for h in map(json.loads, (tmp_path / "history.jsonl").read_text().splitlines())
-              if h.get("loss") is not None]
+                                 lr=5e-3, projector_lr=5e-3, warmup=0.2, schedule=schedule))
+    history = [h for h in map(json.loads, (tmp_path / "history.jsonl").read_text().splitlines()) if "loss" in h]
+    losses = [h["loss"] for h in history if h["loss"] is not None]
+    lrs = [h["lr"] for h in history]  # 2 warm-up steps, then constant or decaying to 0
+    assert lrs[1] == pytest.approx(5e-3) and (lrs[-1] == pytest.approx(5e-3) if schedule == "constant"
+                                              else lrs[-1] < 1e-3)
     # from ln(151,669) = 11.9 nats (a random model): at least 2 nats lower over 10 steps (measured: ~4-5)
     assert len(losses) == 10 and np.mean(losses[-3:]) < np.mean(losses[:3]) - 2.0, losses
     before, after = _weights(tiny[family]), _weights(tmp_path / "model")

@@ -96,6 +96,8 @@ class BCAgent:
         instruction = instruction or sampled
         world = env.world
         if self._recorder is None or self._recorder.world is not world:
+            if self._recorder is not None:
+                self._recorder.close()  # the renderer of the previous environment's model
             self._recorder = Recorder(world, image_size=self.image_size, cameras=self.cameras)
         rng = np.random.default_rng(seed)
         timings: dict[str, float] = {"observe": 0.0, "policy": 0.0, "motion": 0.0}

@@ -4,7 +4,7 @@ What is trained (the paper's recipe): the vision encoder stays frozen except its
 ``--train_projector``); the language model is trained in full (``--tuning full``) or through LoRA adapters on its
 attention projections (``--tuning lora``, peft); the tokenizer is never changed. The loss is on answer tokens only
 (:mod:`hiwe.pointvlm.batches`). bf16 where a GPU is (``--precision auto``), gradient checkpointing, AdamW with the
-projector on its own learning rate, cosine schedule with warm-up.
+projector on its own learning rate, warm-up then cosine decay (or a constant rate, ``--schedule constant``).
 
 Multi-GPU: the loop runs under ``accelerate`` (``accelerate launch --config_file configs/accelerate/zero2.yaml -m
 hiwe.cli train pointvlm ...``; ZeRO-2 and ZeRO-3 DeepSpeed configs ship in ``configs/``); on one device or the CPU
@@ -72,6 +72,8 @@ class TrainPointVLMConfig:
     """AdamW weight decay"""
     warmup: float = 0.03
     """warm-up, as a fraction of the steps"""
+    schedule: Literal["cosine", "constant"] = "cosine"
+    """learning rate after the warm-up: cosine decay to 0, or constant"""
     epochs: float = 1.0
     """passes over the mixture (steps = ceil(epochs * records / (batch * grad_accum * processes)))"""
     max_steps: int = 0
@@ -218,7 +220,10 @@ def train_pointvlm(cfg: TrainPointVLMConfig, *, command: str = "") -> dict:
     world = accelerator.num_processes
     per_step = cfg.batch * cfg.grad_accum * world
     steps = cfg.max_steps or max(1, math.ceil(cfg.epochs * len(records) / per_step))
-    sched = transformers.get_cosine_schedule_with_warmup(opt, int(cfg.warmup * steps), steps)
+    if cfg.schedule == "cosine":
+        sched = transformers.get_cosine_schedule_with_warmup(opt, int(cfg.warmup * steps), steps)
+    else:
+        sched = transformers.get_constant_schedule_with_warmup(opt, int(cfg.warmup * steps))
     if accelerator.state.deepspeed_plugin is not None:  # no DataLoader is prepared: DeepSpeed is told the batch
         accelerator.state.deepspeed_plugin.deepspeed_config["train_micro_batch_size_per_gpu"] = cfg.batch
     model, opt, sched = accelerator.prepare(model, opt, sched)
