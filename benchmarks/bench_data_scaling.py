@@ -62,12 +62,12 @@ def main() -> None:
         for task in cfg.tasks:
             att = [a for a in read_attempts(root) if a["task"] == task and a.get("wall_s")]
             eps = stored_episodes(root, task)
-            wall = sum(a["wall_s"] for a in att)
-            coll_s += wall
+            task_s = sum(a["wall_s"] for a in att)
+            coll_s += task_s
             frames = np.mean([json.loads((d / "episode.json").read_text())["frames"] for d in eps])
             mb = np.mean([sum(f.stat().st_size for f in d.iterdir()) for d in eps]) / 2**20
             coll_rows.append(f"| {source} | {task} | {sum(a['success'] for a in att)} / {len(att)} | "
-                             f"{sum(a['success'] for a in att) / wall * 3600:.0f} | {frames:.0f} | {mb:.2f} |")
+                             f"{sum(a['success'] for a in att) / task_s * 3600:.0f} | {frames:.0f} | {mb:.2f} |")
     fmt_rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for source in cfg.sources:
