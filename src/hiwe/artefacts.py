@@ -44,6 +44,7 @@ def write_episode_artefacts(
     record: dict | None = None,
     video_frames: Sequence[np.ndarray] | None = None,
     points: bool = True,
+    written: dict[str, str] | None = None,
 ) -> dict[str, str]:
     """Write an episode's files into ``out_dir`` (created when missing).
 
@@ -55,13 +56,16 @@ def write_episode_artefacts(
             paths.
         video_frames: (H, W, 3) uint8 front-camera frames; when there are any, :data:`VIDEO_FILE`.
         points: write the points picture.
+        written: files the caller already wrote into ``out_dir`` (name -> path, e.g. ``{"recording": ...}``), listed
+            with the others.
 
     Returns:
-        ``{"points_picture": path, "video": path}``, each key only when its file was written (paths as strings).
+        ``{"points_picture": path, "video": path}`` and ``written``, each key only when its file was written (paths as
+        strings).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, str] = {}
+    paths: dict[str, str] = dict(written or {})
     pointed, observation = _field(artefacts, "pointed"), _field(artefacts, "observation")
     if points and pointed is not None and observation is not None:
         from hiwe.viz import draw_points

@@ -7,6 +7,7 @@ command            what it does                                         its opti
 ``plan``           the planner's prompt, answers and plan of one scene  :class:`hiwe.commands.plan.PlanCommandConfig`
 ``eval``           the evaluation matrix (resumable, parallel, tables)  :class:`hiwe.eval.config.EvalConfig`
 ``report``         tables and plots of a stored evaluation              :class:`hiwe.eval.cli.ReportConfig`
+``view``           an episode's Rerun recording (viewer or summary)     :class:`hiwe.commands.view.ViewConfig`
 ``presets``        the paper's tables as named presets                  :class:`hiwe.eval.cli.PresetsConfig`
 ``point-eval``     the point-accuracy benchmark of a pointer            :class:`hiwe.perception.cli.PointEvalConfig`
 ``tasks``          the tasks and their instructions                     :class:`hiwe.commands.tasks.TasksConfig`
@@ -61,6 +62,8 @@ COMMANDS: dict[str, Command] = {
                     "hiwe.eval.config:EvalConfig", "hiwe.eval.cli:cmd_eval"),
     "report": Command("tables (Markdown, CSV) and plots (PNG) of stored results",
                       "hiwe.eval.cli:ReportConfig", "hiwe.eval.cli:cmd_report"),
+    "view": Command("open an episode's Rerun recording (hiwe run/eval --viz rerun); --summary prints it",
+                    "hiwe.commands.view:ViewConfig", "hiwe.commands.view:cmd_view"),
     "presets": Command("list the evaluation presets (the paper's tables) and their variants",
                        "hiwe.eval.cli:PresetsConfig", "hiwe.eval.cli:cmd_presets"),
     "point-eval": Command("point-accuracy benchmark of a pointer (oracle = ceiling)",

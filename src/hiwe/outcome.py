@@ -5,9 +5,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from hiwe.errors import Failure
 from hiwe.types import Grasp, ObjectPoints2D, Observation, Plan, SceneDescription
+
+if TYPE_CHECKING:
+    from hiwe.geometry.cloud import PointCloud
+    from hiwe.grasping.hgm import HGMResult
 
 
 @dataclass(frozen=True)
@@ -107,6 +112,11 @@ class EpisodeArtefacts:
         grasps: HGM's grasps, one per ``grasp=`` waypoint, in plan order.
         executed_plan: the plan executed (grasp waypoints and their pre-grasps replaced by HGM's poses).
         segments: per-segment motion records (dicts of timings and errors), in execution order.
+        cloud: the fused RGB-D cloud HGM read (world frame, robot excluded), when a grasp was planned.
+        hgm_results: HGM's full result per grasp (crop, target, every candidate and the collision filter's verdict,
+            the selected index), in plan order.
+        paths: per executed motion step ``{"step": plan step (1-based), "t_start": simulated time its execution
+            started (s), "q": (T, 7) planned joint path (rad)}``.
     """
 
     observation: Observation | None = None
@@ -118,3 +128,6 @@ class EpisodeArtefacts:
     grasps: list[Grasp] | None = None
     executed_plan: Plan | None = None
     segments: list[dict] | None = None
+    cloud: PointCloud | None = None
+    hgm_results: list[HGMResult] | None = None
+    paths: list[dict] | None = None

@@ -224,7 +224,8 @@ class HiWEAgent:
             art.plan = plan
             with timer(Stage.GRASP.value):
                 cloud = cloud_of() if grasp_steps(plan) else None
-                plan, grasps = refine_plan(plan, scene, cloud, self.hgm, rng)
+                art.cloud, art.hgm_results = cloud, []
+                plan, grasps = refine_plan(plan, scene, cloud, self.hgm, rng, results=art.hgm_results)
             art.grasps, art.executed_plan = grasps, plan
             self._execute(plan, env, rng, timer, frame_cb, 1 if on_step is not None else frame_every, art,
                           motion_scene)
@@ -266,6 +267,6 @@ class HiWEAgent:
                  art: EpisodeArtefacts, scene=None) -> None:
         from hiwe.motion.plan_executor import execute_plan
 
-        art.segments = []
+        art.segments, art.paths = [], []
         execute_plan(env.world, plan, self.config.motion, rng=rng, timer=timer, on_step=frame_cb,
-                     frame_every=frame_every, segments=art.segments, scene=scene)
+                     frame_every=frame_every, segments=art.segments, scene=scene, paths=art.paths)

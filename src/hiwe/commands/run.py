@@ -5,12 +5,14 @@
     hiwe run --task put_block --seed 3
     hiwe run --task put_block --pointer.backend qwen --pointer.qwen.model ~/ckpt/Qwen2.5-VL-7B-Instruct
     hiwe run --task pick_and_lift --hgm.selection random --hgm.collision_filter False --video False
+    hiwe run --task put_block --viz rerun && hiwe view outputs/put_block_seed0     # every stage in 3D, on a timeline
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 from hiwe.config import to_dict
 from hiwe.errors import ConfigError
@@ -38,6 +40,9 @@ class RunConfig(AgentConfig):
     """write an mp4 of the front camera"""
     output_dir: str = "outputs"
     """where results go (OUTPUT_DIR/<task>_seed<seed>/)"""
+    viz: Literal["none", "rerun"] = "none"
+    """rerun: also write episode.rrd, every stage and the robot's motion on the simulated-time timeline (hiwe view
+    opens it; needs the viz extra)"""
 
     def __post_init__(self) -> None:
         if self.seed < 0:
@@ -68,6 +73,11 @@ def cmd_run(cfg: RunConfig) -> int:
     cfg.agent().check_suite(cfg.suite)
     prefix = "" if cfg.suite == "hiwe" else f"{cfg.suite}_"
     out = Path(cfg.output_dir) / f"{prefix}{cfg.task}_seed{cfg.seed}"
+    recording = None
+    if cfg.viz == "rerun":
+        from hiwe.recording import RRD_FILE, EpisodeRecording
+
+        recording = EpisodeRecording(out / RRD_FILE, out.name)  # MissingDependencyError before the episode runs
     env = make_env(cfg.suite, cfg.task, grasp_mode=cfg.grasp_mode)
     try:
         agent = make_agent(cfg.agent())
@@ -75,11 +85,17 @@ def cmd_run(cfg: RunConfig) -> int:
         print(f"suite {cfg.suite}  task {cfg.task}  seed {cfg.seed}  pointer {cfg.pointer.backend}  planner "
               f"{cfg.planner.backend}  grasp mode {cfg.grasp_mode}", flush=True)
         result, art = agent.run_episode(env, cfg.seed, instruction=cfg.instruction,
-                                        on_frame=rec.add if rec else None)
+                                        on_frame=rec.add if rec else None,
+                                        on_step=recording.on_step if recording is not None else None)
+        if recording is not None:
+            recording.log_episode(result, art)
     finally:
+        if recording is not None:
+            recording.close()
         env.close()
     paths = write_episode_artefacts(out, art, record=episode_record(result, to_dict(cfg)),
-                                    video_frames=rec.frames if rec is not None else None)
+                                    video_frames=rec.frames if rec is not None else None,
+                                    written={"recording": str(recording.path)} if recording is not None else None)
     print(f"instruction: {result.instruction}")
     if art.pointed is not None:
         print(f"points ({art.pointed.camera}): {art.pointed.raw_text}")

@@ -97,6 +97,8 @@ class EvalConfig(AgentConfig):
     """save the points picture (and video) of: none, failures, all"""
     video: bool = False
     """also save an mp4 of the front camera (slower)"""
+    viz: Literal["none", "rerun"] = "none"
+    """rerun: also save each kept episode's Rerun recording (episode.rrd beside its pictures; hiwe view opens them)"""
     retry_errors: bool = False
     """rerun stored episodes whose outcome is an error (exception, crash, timeout)"""
     grasp_mode: GraspMode = "friction"
@@ -126,6 +128,10 @@ class EvalConfig(AgentConfig):
         SUITES.get(self.suite)  # UnknownNameError lists the suites
         if self.timeout_s < 0 or self.threads_per_worker < 0:
             raise ConfigError("--timeout_s and --threads_per_worker must be >= 0")
+        if self.viz == "rerun":
+            from hiwe.recording import require_rerun
+
+            require_rerun()  # MissingDependencyError before any episode runs
     def seed_groups(self) -> list[int]:
         """The seed groups of the run."""
         return list(range(self.seed_start, self.seed_start + self.seeds))

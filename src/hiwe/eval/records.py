@@ -36,6 +36,7 @@ class EpisodeItem:
         suite: where the task comes from (``hiwe``, ``robosuite``).
         artefacts: which episodes save a points picture (and video): ``none`` | ``failures`` | ``all``.
         video: also save an mp4 of the front camera.
+        viz: ``rerun``: also save the episode's Rerun recording (``none``: not).
         artefact_dir: the directory artefacts go under ("" = none are saved).
     """
 
@@ -52,6 +53,7 @@ class EpisodeItem:
     artefacts: str = "none"
     video: bool = False
     artefact_dir: str = ""
+    viz: str = "none"
 
     @property
     def env_key(self) -> tuple[str, str, str]:

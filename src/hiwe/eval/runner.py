@@ -70,6 +70,7 @@ def work_items(cfg: EvalConfig, variants: list[Variant], tasks: list[str]) -> li
                         key=episode_key(h, task, s, e), variant=v.name, config_hash=h, agent=agent, task=task,
                         seed=s, episode=e, episode_seed=episode_seed(s, e), grasp_mode=v.grasp_mode,
                         suite=cfg.suite, artefacts=cfg.artefacts, video=cfg.video, artefact_dir=artefact_dir,
+                        viz=cfg.viz,
                     ))
     return items
 

@@ -109,15 +109,32 @@ class WorkerCache:
         self.agents.clear()
 
 
-def _save_artefacts(item: EpisodeItem, success: bool, art, frames: list | None) -> dict[str, str]:
-    """The points picture (and video) of an episode the item's artefact policy keeps; their paths."""
+def _artefact_dir(item: EpisodeItem) -> Path:
+    return Path(item.artefact_dir) / item.config_hash / item.task / f"seed{item.seed}_ep{item.episode}"
+
+
+def _recording(item: EpisodeItem):
+    """The episode's Rerun recording when the item asks for one and its artefact policy may keep it; else None."""
+    if item.viz != "rerun" or item.artefacts == "none" or not item.artefact_dir:
+        return None
+    from hiwe.recording import RRD_FILE, EpisodeRecording
+
+    out = _artefact_dir(item)
+    return EpisodeRecording(out / RRD_FILE, f"{item.task}_seed{item.episode_seed}")
+
+
+def _save_artefacts(item: EpisodeItem, success: bool, art, frames: list | None, recording=None) -> dict[str, str]:
+    """The points picture (and video, and recording) of an episode the item's artefact policy keeps; their paths.
+    A recording the policy does not keep (a success under ``failures``) is deleted."""
     policy = item.artefacts
     if policy == "none" or (policy == "failures" and success) or not item.artefact_dir:
+        if recording is not None:
+            recording.path.unlink(missing_ok=True)
         return {}
     from hiwe.artefacts import write_episode_artefacts
 
-    out = Path(item.artefact_dir) / item.config_hash / item.task / f"seed{item.seed}_ep{item.episode}"
-    return write_episode_artefacts(out, art, video_frames=frames)
+    written = {"recording": str(recording.path)} if recording is not None else None
+    return write_episode_artefacts(_artefact_dir(item), art, video_frames=frames, written=written)
 
 
 def run_item(item: EpisodeItem, cache: WorkerCache) -> EpisodeRecord:
@@ -127,9 +144,16 @@ def run_item(item: EpisodeItem, cache: WorkerCache) -> EpisodeRecord:
         env = cache.env(*item.env_key)
         agent = cache.agent(item.config_hash, item.agent)
         frames: list | None = [] if item.video and item.artefacts != "none" else None
-        result, art = agent.run_episode(env, item.episode_seed, on_frame=frames.append if frames is not None
-                                        else None)
-        paths = _save_artefacts(item, result.success, art, frames)
+        recording = _recording(item)
+        try:
+            result, art = agent.run_episode(env, item.episode_seed, on_frame=frames.append if frames is not None
+                                            else None, on_step=recording.on_step if recording is not None else None)
+            if recording is not None:
+                recording.log_episode(result, art)
+        finally:
+            if recording is not None:
+                recording.close()
+        paths = _save_artefacts(item, result.success, art, frames, recording)
     except Exception as e:  # noqa: BLE001 - a typed error or a bug in one episode is recorded, and the run goes on
         cache.drop_env(item.env_key)
         return error_record(item, failure_from_exception(e), wall_s=time.perf_counter() - t0,

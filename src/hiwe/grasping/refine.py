@@ -18,7 +18,7 @@ import numpy as np
 from hiwe.errors import PlanValidationError
 from hiwe.geometry.cloud import PointCloud
 from hiwe.geometry.rotations import yaw_of
-from hiwe.grasping.hgm import HGM
+from hiwe.grasping.hgm import HGM, HGMResult
 from hiwe.types import Grasp, Plan, PlanStep, SceneDescription, Waypoint
 
 #: The pre-grasp's distance back from the grasp along its approach, metres (low, high).
@@ -45,7 +45,8 @@ def _move_pregrasp(steps: list[PlanStep], i: int, planned: Waypoint, pose: np.nd
 
 
 def refine_plan(
-    plan: Plan, scene: SceneDescription, cloud: PointCloud | None, hgm: HGM, rng: np.random.Generator | None
+    plan: Plan, scene: SceneDescription, cloud: PointCloud | None, hgm: HGM, rng: np.random.Generator | None,
+    results: list[HGMResult] | None = None,
 ) -> tuple[Plan, list[Grasp]]:
     """Replace each ``grasp=<object>`` waypoint of ``plan`` (and its pre-grasp) by HGM's grasp on the object.
 
@@ -56,6 +57,8 @@ def refine_plan(
             grasp waypoint (:func:`grasp_steps` is empty).
         hgm: the grasping module.
         rng: the episode's generator (HGM's candidate sampling draws from it, grasp by grasp in plan order).
+        results: when given, each grasp's full :class:`~hiwe.grasping.hgm.HGMResult` is appended to it (the
+            recording draws the candidates; the grasps are the same either way).
 
     Returns:
         (the refined plan, its ``raw_text`` kept; the grasps, one per grasp waypoint in plan order). A plan without
@@ -79,7 +82,11 @@ def refine_plan(
         obj = scene.object(wp.grasp) if wp.grasp in names else None
         if obj is None and hgm.config.use_points:
             raise PlanValidationError(f"step {i + 1} grasps {wp.grasp!r}, which is not in the scene")
-        g = hgm.grasp(obj, cloud, preferred_approach=wp.approach, rng=rng)
+        if results is None:
+            g = hgm.grasp(obj, cloud, preferred_approach=wp.approach, rng=rng)
+        else:
+            results.append(hgm.solve(obj, cloud, preferred_approach=wp.approach, rng=rng))
+            g = results[-1].grasp
         grasps.append(g)
         R, p = g.pose[:3, :3], g.pose[:3, 3]
         steps[i] = replace(wp, position=p.copy(), approach=R[:, 2].copy(), yaw_deg=yaw_of(R))

@@ -93,6 +93,7 @@ def execute_plan(
     frame_every: int = 25,
     segments: list[dict] | None = None,
     scene: MotionScene | None = None,
+    paths: list[dict] | None = None,
 ) -> list[dict]:
     """Run every step of ``plan`` on ``world``.
 
@@ -107,6 +108,8 @@ def execute_plan(
         scene: what each motion is checked against (:class:`MotionScene`); default: the PRIVILEGED MuJoCo copy
             of the true scene (:class:`~hiwe.motion.collision.CollisionChecker`), the robot's kinematics from the
             world's model.
+        paths: list to append ``{"step": k (1-based), "t_start": simulated time (s), "q": (T, 7) rad}`` to for each
+            joint path before it is executed (recordings draw them).
 
     Returns:
         The per-step records: planner used, path length, TCP error (m), plan and execution times.
@@ -152,6 +155,8 @@ def execute_plan(
                                        seed=int(rng.integers(2**31)))
         t_plan = time.perf_counter() - t_plan
         t_exec, sim0 = time.perf_counter(), world.data.time
+        if paths is not None:
+            paths.append({"step": k + 1, "t_start": float(sim0), "q": np.array(traj.q)})
         with tm("motion_execute"):
             execute_trajectory(world, traj, max_joint_speed=cfg.max_joint_speed, on_step=on_step,
                                frame_every=frame_every)
