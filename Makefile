@@ -7,7 +7,7 @@ SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Debian libraries MuJoCo needs for offscreen (software EGL) rendering.
 DEB_GL := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libglvnd0
 
-.PHONY: install sysdeps demo test test-fast lint bench clean
+.PHONY: install sysdeps testdeps demo test test-fast lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -25,13 +25,20 @@ sysdeps:  ## install the offscreen-rendering libraries only when they are missin
 		$(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $(DEB_GL); \
 	fi
 
+testdeps:  ## the headless browser the report test screenshots report.html with (Debian's chromium), when missing
+	@if ! command -v chromium >/dev/null; then \
+		echo "installing Debian's chromium (headless screenshots of report.html in the tests)"; \
+		$(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq \
+			--no-install-recommends chromium; \
+	fi
+
 demo: install  ## one simulated episode on the offline default (lite pointer, rules planner, sensor-only world), video + picture
 	$(BIN)/hiwe run --task pick_and_lift --seed 0 --output_dir outputs/demo
 
 lint: install
 	$(BIN)/ruff check src tests benchmarks
 
-test: install lint  ## everything: lint + the whole test suite (slow tier included)
+test: install testdeps lint  ## everything: lint + the whole test suite (slow tier included)
 	$(BIN)/python -m pytest -q -p no:cacheprovider
 
 test-fast: install  ## the fast tier only

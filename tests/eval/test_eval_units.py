@@ -175,7 +175,7 @@ def test_report_writes_markdown_csv_and_pngs_with_the_right_numbers(tmp_path):
             st.append(r)
     files = render(tmp_path)
     assert set(files) == {"report.md", "success.csv", "success_by_seed.csv", "failures.csv",
-                          "success_per_task.png", "failures_per_stage.png"}
+                          "success_per_task.png", "failures_per_stage.png", "report.html"}
     md = files["report.md"].read_text()
     assert "| HiWE | 75.00±25.00 | 50.00±0.00 | 62.50±12.50 |" in md
     rows = list(csv.DictReader(open(files["success.csv"])))

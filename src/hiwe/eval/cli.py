@@ -25,8 +25,8 @@ class ReportConfig:
     """a run directory (hiwe eval --output_dir) or its results.jsonl"""
     output_dir: str | None = None
     """where the files go (default: RESULTS/report)"""
-    formats: tuple[Literal["md", "csv", "png"], ...] = ("md", "csv", "png")
-    """any of: md, csv, png"""
+    formats: tuple[Literal["md", "csv", "png", "html"], ...] = ("md", "csv", "png", "html")
+    """any of: md, csv, png, html"""
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,7 @@ def cmd_presets(cfg: PresetsConfig) -> int:
 def _formats_available() -> tuple[str, ...]:
     import importlib.util
 
-    return ("md", "csv", "png") if importlib.util.find_spec("matplotlib") else ("md", "csv")
+    return ("md", "csv", "png", "html") if importlib.util.find_spec("matplotlib") else ("md", "csv", "html")
 
 
 def cmd_eval(cfg: EvalConfig) -> int:

@@ -7,7 +7,9 @@ Files written to the output directory (default ``<run directory>/report``):
 - ``success_by_seed.csv``: the per-seed-group rates behind them;
 - ``failures.csv``: per variant and task, episodes, successes and one column per failure category;
 - ``success_per_task.png``: bars of mean success per task and variant, std as error bars;
-- ``failures_per_stage.png``: failed episodes per category and variant, summed over tasks.
+- ``failures_per_stage.png``: failed episodes per category and variant, summed over tasks;
+- ``report.html``: one self-contained page (:mod:`hiwe.eval.html`): the tables, the plots, and per episode the
+  instruction, points picture, plan, outcome and links to its video and recording, failures first.
 
 Plots need matplotlib (``pip install 'hiwe[eval]'``); they are drawn with the Agg backend (no display).
 """
@@ -21,7 +23,7 @@ from hiwe.errors import ConfigError, MissingDependencyError
 from hiwe.eval.store import latest_by_key, read_records, results_path
 from hiwe.eval.summary import FAILURE_CATEGORIES, Summary, summarize, text_report
 
-FORMATS = ("md", "csv", "png")
+FORMATS = ("md", "csv", "png", "html")
 
 
 def load_summary(results: str | Path) -> Summary:
@@ -171,4 +173,10 @@ def render(results: str | Path, out_dir: str | Path | None = None,
     if "png" in formats:
         for p in (plot_success(s, out / "success_per_task.png"), plot_failures(s, out / "failures_per_stage.png")):
             written[p.name] = p
+    if "html" in formats:
+        from hiwe.eval.html import write_html
+
+        plots = {"success per task": out / "success_per_task.png", "failures per stage": out / "failures_per_stage.png"}
+        p = write_html(results, out, plots={t: q for t, q in plots.items() if q.name in written}, summary=s)
+        written[p.name] = p
     return written

@@ -145,15 +145,15 @@ def _md_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def success_markdown(s: Summary) -> str:
+def success_table(s: Summary) -> tuple[list[str], list[list[str]]]:
     """The paper's layout: one row per variant, one column per task, then the task average (success %)."""
     header = ["method"] + s.tasks + ["task average"]
     rows = [[lab] + [s.cells[(h, t)].text() if (h, t) in s.cells else "-" for t in s.tasks] + [s.average[h].text()]
             for h, lab in s.variants]
-    return _md_table(header, rows)
+    return header, rows
 
 
-def failures_markdown(s: Summary) -> str:
+def failures_table(s: Summary) -> tuple[list[str], list[list[str]]]:
     """Episodes per failure category, one row per (variant, task)."""
     cats = s.categories()
     header = ["method", "task", "episodes", "success"] + [c.replace("_", " ") for c in cats]
@@ -165,10 +165,10 @@ def failures_markdown(s: Summary) -> str:
             cell, c = s.cells[(h, t)], s.failures[(h, t)]
             rows.append([lab, t, str(cell.n_episodes), str(sum(cell.successes.values()))]
                         + [str(c.get(k, 0)) for k in cats])
-    return _md_table(header, rows)
+    return header, rows
 
 
-def counts_markdown(s: Summary) -> str:
+def counts_table(s: Summary) -> tuple[list[str], list[list[str]]]:
     """Seed groups and episodes behind each cell (so that a partial run is visible)."""
     header = ["method"] + s.tasks
     rows = []
@@ -178,7 +178,22 @@ def counts_markdown(s: Summary) -> str:
             cell = s.cells.get((h, t))
             row.append(f"{len(cell.rates)} x {sorted(set(cell.episodes.values()))}" if cell else "-")
         rows.append(row)
-    return _md_table(header, rows)
+    return header, rows
+
+
+def success_markdown(s: Summary) -> str:
+    """:func:`success_table` as Markdown."""
+    return _md_table(*success_table(s))
+
+
+def failures_markdown(s: Summary) -> str:
+    """:func:`failures_table` as Markdown."""
+    return _md_table(*failures_table(s))
+
+
+def counts_markdown(s: Summary) -> str:
+    """:func:`counts_table` as Markdown."""
+    return _md_table(*counts_table(s))
 
 
 def text_report(s: Summary) -> str:
