@@ -101,14 +101,17 @@ def test_plan_paths_and_the_robot_over_simulated_time(episode):
         assert len(curve) == len(p["q"])
         goal = art.executed_plan.steps[p["step"] - 1].position
         assert np.linalg.norm(curve[-1] - goal) <= seg["tcp_error_m"] + 0.01
-    tcp = rows["world/robot/tcp"]
+    tcp = [r for r in rows["world/robot/tcp"] if r["t"] is not None]  # the static row holds the styling
     ts = np.array([r["t"] for r in tcp])
     assert ts[0] == 0.0 and np.all(np.diff(ts) >= 1 / 20 - 1e-6) and ts[-1] <= result.sim_time_s + 1e-6
     assert len(tcp) >= int(result.sim_time_s * 20) - 1  # one sample per 1/20 s of simulated time
-    links = rows["world/robot/links"]
+    links = [r for r in rows["world/robot/links"] if r["t"] is not None]
     assert len(links) == len(tcp) and len(links[0]["Points3D:positions"]) >= 8
-    for j in range(1, 8):
-        assert len(rows[f"robot/joints/{j}"]) == len(tcp)
+    assert len(links[0]["LineStrips3D:strips"]) == len(links[0]["Points3D:positions"]) - 1  # a tree of the links
+    joints = rows["robot/joints"]
+    assert [r["t"] for r in joints] == list(ts) and all(len(r["Scalars:scalars"]) == 7 for r in joints)
+    np.testing.assert_allclose(joints[0]["Scalars:scalars"], episode["art"].observation.joint_positions, atol=1e-6)
+    assert len(rows["robot/gripper"]) == len(tcp)
     (traj,) = rows["world/motion/executed"]
     assert len(traj["LineStrips3D:strips"][0]) == len(tcp)
     (outcome,) = rows["outcome"]

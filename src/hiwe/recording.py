@@ -21,9 +21,9 @@ Entities (what the tests read back)::
     world/plan/planned | /executed      Points3D (labelled steps) + LineStrips3D: the planner's and the executed plan
     world/motion/planned/step_<k>       LineStrips3D: the TCP curve of step k's joint path (forward kinematics)
     world/motion/executed               LineStrips3D: the TCP's executed trajectory (at the end)
-    world/robot/tcp                     Points3D: the TCP, every sample
-    world/robot/links                   Points3D + LineStrips3D: the arm's link origins, every sample
-    robot/joints/<j> | robot/gripper    Scalars: joint positions (rad) and finger opening (m), every sample
+    world/robot/tcp                     Points3D: the TCP, every sample (styling: one static row)
+    world/robot/links                   Points3D + LineStrips3D: the arm's link origins and the chain, every sample
+    robot/joints | robot/gripper        Scalars: the 7 joint positions (rad) and the finger opening (m), every sample
     log                                 TextLog: the instruction, the pointer's answer, the plan, the outcome
     outcome                             TextDocument: success or the failed stage and reason
 """
@@ -99,7 +99,11 @@ class EpisodeRecording:
         self._next = 0.0
         self.samples = 0
         self.tcp: list[np.ndarray] = []
+        self._buf: dict[str, list] = {"t": [], "links": [], "q": [], "width": []}
         self._world = None
+        self.rec.log("world/robot/tcp", rr.Points3D.from_fields(radii=0.006, colors=[(255, 200, 0)]), static=True)
+        self.rec.log("world/robot/links", rr.Points3D.from_fields(radii=0.012, colors=[(200, 200, 200)]),
+                     rr.LineStrips3D.from_fields(radii=0.006, colors=[(170, 170, 170)]), static=True)
 
     # --- time -------------------------------------------------------------------------------------------------
     def _at(self, t: float) -> None:
@@ -136,20 +140,35 @@ class EpisodeRecording:
         return bodies, parent
 
     def _log_robot(self, world, t: float) -> None:
-        rr = self.rr
-        self._at(t)
-        T = world.tcp_pose()
-        self.tcp.append(T[:3, 3].copy())
+        """Buffer one sample (sent as columns by :meth:`flush_robot`: one call per entity, not one per sample)."""
+        self._buf["t"].append(t)
+        self.tcp.append(world.tcp_pose()[:3, 3].copy())
+        self._buf["links"].append(world.data.xpos[self._links[0]] - world.robot.origin_array)
+        self._buf["q"].append(world.q)
+        self._buf["width"].append(world.finger_width())
         self.samples += 1
-        self.rec.log("world/robot/tcp", rr.Points3D([T[:3, 3]], radii=0.006, colors=[(255, 200, 0)]))
-        bodies, parent = self._links
-        pos = world.data.xpos[bodies] - world.robot.origin_array
-        strips = [np.stack([pos[parent[i]], pos[i]]) for i in range(len(bodies)) if parent[i] >= 0]
-        self.rec.log("world/robot/links", rr.Points3D(pos, radii=0.012, colors=[(200, 200, 200)]),
-                     rr.LineStrips3D(strips, radii=0.006, colors=[(170, 170, 170)]))
-        for j, q in enumerate(world.q):
-            self.rec.log(f"robot/joints/{j + 1}", rr.Scalars(float(q)))
-        self.rec.log("robot/gripper", rr.Scalars(world.finger_width()))
+
+    def flush_robot(self) -> None:
+        """Send the buffered robot samples, each at its simulated time (called by :meth:`log_episode` and
+        :meth:`close`; a second call sends only what was sampled since)."""
+        rr, b = self.rr, self._buf
+        n = len(b["t"])
+        if n == 0:
+            return
+        first = len(self.tcp) - n
+        idx = [rr.TimeColumn(TIMELINE, duration=np.asarray(b["t"]))]
+        links = np.asarray(b["links"])
+        _, parent = self._links
+        pairs = np.array([(parent[i], i) for i in range(len(parent)) if parent[i] >= 0]).reshape(-1, 2)
+        self.rec.send_columns("world/robot/tcp", indexes=idx,
+                              columns=rr.Points3D.columns(positions=np.asarray(self.tcp[first:])).partition([1] * n))
+        self.rec.send_columns("world/robot/links", indexes=idx, columns=[
+            *rr.Points3D.columns(positions=links.reshape(-1, 3)).partition([links.shape[1]] * n),
+            *rr.LineStrips3D.columns(strips=list(links[:, pairs].reshape(-1, 2, 3))).partition([len(pairs)] * n)])
+        self.rec.send_columns("robot/joints", indexes=idx,
+                              columns=rr.Scalars.columns(scalars=np.asarray(b["q"]).reshape(-1)).partition([7] * n))
+        self.rec.send_columns("robot/gripper", indexes=idx, columns=rr.Scalars.columns(scalars=np.asarray(b["width"])))
+        self._buf = {k: [] for k in b}
 
     def log_paths(self, paths: list[dict]) -> None:
         """Log the TCP curve of each planned joint path (``{"step", "t_start", "q"}``: plan step, absolute simulated
@@ -200,6 +219,7 @@ class EpisodeRecording:
             if art.executed_plan is not None:
                 self.log_plan("executed", art.executed_plan)
             self.log_paths(getattr(art, "paths", None) or [])
+        self.flush_robot()
         t_end = self.now()
         self._at(t_end)
         if len(self.tcp) > 1:
@@ -283,7 +303,8 @@ class EpisodeRecording:
                          self.rr.LineStrips3D([np.asarray(pos)], radii=0.0015, colors=[color]))
 
     def close(self) -> None:
-        """Flush and close the file."""
+        """Send what is buffered, flush and close the file."""
+        self.flush_robot()
         self.rec.flush()
         self.rec.disconnect()
 
