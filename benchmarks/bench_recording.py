@@ -46,16 +46,18 @@ def main() -> None:
     ap.add_argument("--write", default="")
     args = ap.parse_args()
     agent = HiWEAgent(AgentConfig())
-    rows, plain_s, rec_s, sizes, finish, first = [], 0.0, 0.0, [], [], 0.0
+    rows, plain_s, rec_s, sizes, finish = [], 0.0, 0.0, [], []
     with tempfile.TemporaryDirectory() as tmp:
+        # once per process, the first recording imports rerun and starts its logging threads: timed on its own
+        t0 = time.perf_counter()
+        EpisodeRecording(Path(tmp) / "first" / RRD_FILE, "first").close()
+        first = time.perf_counter() - t0
         for task in args.tasks:
             env = TaskEnv(task)
             try:
-                # warm-up, plain then recorded: renderer and planner caches; the first recording of a process also
-                # imports rerun and starts its logging threads (reported apart, once)
-                w_plain = _episode(agent, env, args.seeds[0], None)[0]
-                w_rec = _episode(agent, env, args.seeds[0], Path(tmp) / "warm" / RRD_FILE)[0]
-                first = first if task != args.tasks[0] else w_rec - w_plain
+                # warm-up, plain then recorded: renderer and planner caches
+                _episode(agent, env, args.seeds[0], None)
+                _episode(agent, env, args.seeds[0], Path(tmp) / "warm" / RRD_FILE)
                 for i, seed in enumerate(args.seeds):
                     path = Path(tmp) / f"{task}_{seed}" / RRD_FILE
                     order = [None, path] if i % 2 == 0 else [path, None]
@@ -83,7 +85,7 @@ def main() -> None:
         "|---|---|---|---|---|---|---|---|", *rows, "",
         f"**Overhead over all {len(rows)} episodes: {overhead:+.1f} % of the plain wall time** (sum of recorded / sum "
         f"of plain; the issue's limit is 20 %); once per process, the first recording also pays importing rerun and "
-        f"starting its threads: {first:+.2f} s (the first task's warm-up recorded minus plain episode); logging "
+        f"starting its threads: {first:.2f} s (an empty recording opened and closed before any episode); logging "
         f"the stages and closing the file after the episode: median "
         f"{np.median(finish):.2f} s; recording size median {np.median(sizes):.1f} MB (4 cameras' RGB-D at 256 px, "
         "the fused cloud, 20 robot samples per simulated second)."])
