@@ -118,6 +118,9 @@ def parse_command(argv: Sequence[str]) -> tuple[str, Any]:
     if name not in COMMANDS:
         raise ConfigError(f"unknown command {name!r}; valid: {', '.join(COMMANDS)}")
     cls = _load(COMMANDS[name].config)
+    if "policy" in getattr(cls, "__dataclass_fields__", {}):  # --method NAME is --policy NAME (the baselines' word)
+        rest = [("--policy" + a[len("--method"):]) if a == "--method" or a.startswith("--method=") else a
+                for a in rest]
     return name, parse(cls, rest, prog=f"hiwe {name}", description=(cls.__doc__ or "").strip())
 
 

@@ -144,6 +144,31 @@ class LLMTruncatedError(LLMError):
     """The answer was cut at the token limit (``finish_reason == "length"``) even with the enlarged budget."""
 
 
+class ProgramError(PlanningError):
+    """A language model's *program* (a Code-as-Policies or VoxPoser baseline, :mod:`hiwe.baselines.interpreter`)
+    was refused or stopped; ``line`` is the program's 1-based line where known. Nothing of the program ran outside
+    the restricted interpreter."""
+
+
+class ProgramSyntaxError(ProgramError):
+    """The program does not parse as Python (or is too long / too deeply nested to parse safely)."""
+
+
+class ProgramRefusedError(ProgramError):
+    """The program uses something the interpreter does not allow (an import, an attribute outside the primitives, a
+    dunder or underscore name, a call to anything but a primitive, a safe builtin or the program's own function)."""
+
+
+class ProgramLimitError(ProgramError):
+    """The program ran past a limit of :class:`hiwe.baselines.interpreter.InterpreterLimits` (steps, time, size of
+    one value, total allocation, call depth)."""
+
+
+class ProgramRuntimeError(ProgramError):
+    """The program failed while running (a Python error such as a ZeroDivisionError or a KeyError, or a primitive
+    refusing its arguments: an unknown object name, a position outside the workspace)."""
+
+
 class GraspError(HiWEError, stage=Stage.GRASP):
     """No acceptable grasp was found."""
 

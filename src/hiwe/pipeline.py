@@ -15,6 +15,7 @@ from typing import Literal
 
 import numpy as np
 
+from hiwe.baselines.interpreter import InterpreterLimits
 from hiwe.config import check_sections
 from hiwe.env import TaskEnv
 from hiwe.errors import (
@@ -32,6 +33,7 @@ from hiwe.outcome import EpisodeArtefacts, EpisodeResult
 from hiwe.perception import POINTERS
 from hiwe.perception.config import PointerConfig, make_pointer
 from hiwe.planning.config import PlannerConfig
+from hiwe.registry import Registry
 from hiwe.sim.sensors import SensorConfig
 from hiwe.types import ObjectPoints2D, Observation, Plan, Stage
 from hiwe.world.config import WorldModelConfig
@@ -51,8 +53,13 @@ class AgentConfig:
     motion: MotionConfig = field(default_factory=MotionConfig)
     world: WorldModelConfig = field(default_factory=WorldModelConfig)
     sensors: SensorConfig = field(default_factory=SensorConfig)
-    policy: Literal["hiwe", "bc"] = "hiwe"
-    """hiwe: the pipeline of stages above; bc: a keyframe policy trained by hiwe train bc (--checkpoint)"""
+    policy: Literal["hiwe", "bc", "cap", "voxposer", "robopoint"] = "hiwe"
+    """the method (also --method): hiwe (the pipeline of stages above); bc (a keyframe policy trained by hiwe train
+    bc, --checkpoint); the paper's comparison systems (docs/baselines.md): cap (Code-as-Policies: the planner
+    backend's model writes a program over PRIVILEGED object states), voxposer (the model composes voxel value maps
+    over PRIVILEGED segmented clouds), robopoint (the pointer, then one fixed pick / place / push primitive)"""
+    program: InterpreterLimits = field(default_factory=InterpreterLimits)
+    """cap, voxposer: the restricted interpreter's limits for the model's programs"""
     checkpoint: str = ""
     """--policy bc: the hiwe train bc output directory (or its policy.pt)"""
     max_keyframes: int = 12
@@ -61,8 +68,8 @@ class AgentConfig:
     def agent(self) -> AgentConfig:
         """The agent part alone (a command's configuration extends this class with its own options)."""
         return AgentConfig(pointer=self.pointer, planner=self.planner, hgm=self.hgm, motion=self.motion,
-                           world=self.world, sensors=self.sensors, policy=self.policy, checkpoint=self.checkpoint,
-                           max_keyframes=self.max_keyframes)
+                           world=self.world, sensors=self.sensors, policy=self.policy, program=self.program,
+                           checkpoint=self.checkpoint, max_keyframes=self.max_keyframes)
 
     def check_suite(self, suite: str) -> None:
         """Refuse stage backends that do not model ``suite``'s scenes (the sensor-only world, the lite pointer).
@@ -70,7 +77,7 @@ class AgentConfig:
         Raises:
             ConfigError: naming the option that runs the suite.
         """
-        if self.policy == "bc":  # no pointer or world model runs; the policy checks its cameras when it starts
+        if self.policy in ("bc", "cap", "voxposer"):  # no pointer or world model runs
             return
         self.world.check_suite(suite)
         self.pointer.check_suite(suite)
@@ -86,14 +93,20 @@ class AgentConfig:
         check_sections([self.planner], "planner")
 
 
-def make_agent(config: AgentConfig | None = None):
-    """The agent ``config.policy`` names: a :class:`HiWEAgent`, or a :class:`hiwe.bc.policy.BCAgent`."""
-    config = config or AgentConfig()
-    if config.policy == "bc":
-        from hiwe.bc.policy import BCAgent
+#: The methods of ``AgentConfig.policy`` (``--method``): name -> agent class taking the AgentConfig.
+METHODS = Registry("method")
+METHODS.add("hiwe", "hiwe.pipeline:HiWEAgent")
+METHODS.add("bc", "hiwe.bc.policy:BCAgent")
+METHODS.add("cap", "hiwe.baselines.cap:CaPAgent")
+METHODS.add("voxposer", "hiwe.baselines.voxposer:VoxPoserAgent")
+METHODS.add("robopoint", "hiwe.baselines.robopoint:RoboPointAgent")
 
-        return BCAgent(config)
-    return HiWEAgent(config)
+
+def make_agent(config: AgentConfig | None = None):
+    """The agent ``config.policy`` names (:data:`METHODS`): a :class:`HiWEAgent`, a
+    :class:`hiwe.bc.policy.BCAgent`, or a baseline of :mod:`hiwe.baselines`."""
+    config = config or AgentConfig()
+    return METHODS.get(config.policy)(config)
 
 
 class _Timer:

@@ -1,46 +1,19 @@
-"""Fixtures of the language-model planner tests: the loopback chat server, a clean environment, a scene."""
+"""Fixtures of the language-model planner tests: a scene (the loopback chat server and the clean environment are
+in tests/conftest.py)."""
 
 from __future__ import annotations
 
-import threading
-from http.server import ThreadingHTTPServer
-
 import numpy as np
 import pytest
-from llm_server import API_KEY, GOOD_PLAN, ChatServer, cube, handler
+from llm_server import GOOD_PLAN, cube
 
 from hiwe.types import SceneDescription, SceneObject, Workspace
 
 
-@pytest.fixture
-def chat_server():
-    state = ChatServer()
-    server = ThreadingHTTPServer(("127.0.0.1", 0), handler(state))
-    server.daemon_threads = True
-    thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
-    thread.start()
-    host, port = server.server_address[:2]
-    state.url = f"http://{host}:{port}"
-    try:
-        yield state
-    finally:
-        state.wake.set()
-        server.shutdown()
-        server.server_close()
-        thread.join(timeout=5)
-        assert not thread.is_alive()
-
-
 @pytest.fixture(autouse=True)
-def llm_env(monkeypatch, tmp_path):
-    """No LLM variables from the developer's shell; the cache in a temporary directory; the test key set."""
-    for var in ("HIWE_LLM_BASE_URL", "HIWE_LLM_MODEL", "HIWE_LLM_API_KEY", "OPENAI_API_KEY", "DEEPSEEK_API_KEY",
-                "OPENAI_BASE_URL", "HTTP_PROXY", "HTTPS_PROXY", "ALL_PROXY", "http_proxy", "https_proxy",
-                "all_proxy"):
-        monkeypatch.delenv(var, raising=False)
-    monkeypatch.setenv("HIWE_LLM_CACHE_DIR", str(tmp_path / "llm-cache"))
-    monkeypatch.setenv("HIWE_LLM_API_KEY", API_KEY)
-    return tmp_path / "llm-cache"
+def _clean_llm_env(llm_env):
+    """Every test here runs in :func:`llm_env`'s clean environment (tests/conftest.py)."""
+    return llm_env
 
 
 @pytest.fixture

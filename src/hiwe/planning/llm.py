@@ -204,6 +204,10 @@ class LLMPlanner(Planner):
 
         return parse_plan(content, scene.workspace, max_waypoints=MAX_WAYPOINTS, object_names=names)
 
+    def feedback(self, err: PlanningError) -> str:
+        """The user message that sends a rejected answer's error back to the model (:func:`feedback_message`)."""
+        return feedback_message(err, self.output_format)
+
     def _response_format_param(self) -> dict[str, Any] | None:
         if self.response_format == "json_object":
             return {"type": "json_object"}
@@ -288,7 +292,7 @@ class LLMPlanner(Planner):
                 attempts.append(Attempt(sent, params, c, _describe_error(e)))
                 # Only the answer goes back, never its reasoning (DeepSeek refuses reasoning_content in the input).
                 conversation += [{"role": "assistant", "content": strip_reasoning_text(c.content)},
-                                 {"role": "user", "content": feedback_message(e, self.output_format)}]
+                                 {"role": "user", "content": self.feedback(e)}]
                 continue
             attempts.append(Attempt(sent, params, c, ""))
             return PlanTrace(self.name, self.model_name, self.ablation, tuple(first), tuple(attempts), plan, None)
