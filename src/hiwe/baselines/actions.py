@@ -84,6 +84,11 @@ class ActionLog:
         self.lines.append(move_line(p, approach=approach, closing=closing, yaw=yaw, linear=linear))
         self.tcp = p
 
+    def grasp_yaw(self, o: ObjectState) -> float:
+        """Degrees: the top-down yaw :meth:`pick` grasps ``o`` with (across the faces of a box turned
+        ``o.yaw_deg``)."""
+        return top_down_yaw(o.yaw_deg)
+
     # -- the primitives -------------------------------------------------------------------------------------------
 
     def open_gripper(self) -> None:
@@ -105,7 +110,7 @@ class ActionLog:
         o = self.obj(name)
         c, top = o.center, float(o.hi[2])
         grasp_z = max(min(top - 0.02, float(c[2])), 0.015)
-        yaw = top_down_yaw(o.yaw_deg)
+        yaw = self.grasp_yaw(o)
         above, lift = top + 0.08, max(top + 0.10, 0.15)
         self.open_gripper()
         self._move(np.array([c[0], c[1], above]), yaw=yaw)
