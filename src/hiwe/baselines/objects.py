@@ -53,6 +53,17 @@ class ObjectState:
         return float(np.max((self.corners[:, :2] - self.center[:2]) @ u))
 
 
+def points_state(name: str, points: np.ndarray, *, on_table: bool = False) -> ObjectState:
+    """The box of an object's points (N, 3), world frame, metres, as an :class:`ObjectState` whose corners are the
+    points themselves; ``on_table``: its bottom is put at the table (z = 0), which a camera rarely sees. Its yaw is
+    unknown (0)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    if on_table:
+        lo[2] = 0.0
+    return ObjectState(name, lo, hi, 0.0, pts)
+
+
 def object_states(world) -> dict[str, ObjectState]:
     """Every task entity of ``world`` (a :class:`hiwe.sim.world.World`) in its current state, by name.
 

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from hiwe.baselines.actions import ActionLog
-from hiwe.baselines.objects import ObjectState
+from hiwe.baselines.objects import ObjectState, points_state
 from hiwe.errors import PlanningError, ProgramError
 from hiwe.geometry.top_down import top_down_yaw
 from hiwe.pipeline import AgentConfig, HiWEAgent
@@ -40,12 +40,9 @@ from hiwe.types import Plan, SceneDescription, SceneObject
 
 
 def pointed_state(obj: SceneObject) -> ObjectState:
-    """The box of a lifted object's points as an :class:`ObjectState` (bottom at the table, z = 0; world frame,
-    metres); its corners are the points themselves, so a push starts behind the farthest pointed point."""
-    pts = np.asarray(obj.points, dtype=float).reshape(-1, 3)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    lo[2] = 0.0
-    return ObjectState(obj.name, lo, hi, 0.0, pts)
+    """The box of a lifted object's points, its bottom at the table (:func:`hiwe.baselines.objects.points_state`);
+    a push starts behind the farthest pointed point."""
+    return points_state(obj.name, obj.points, on_table=True)
 
 
 class _PointedActions(ActionLog):
