@@ -118,9 +118,13 @@ def parse_command(argv: Sequence[str]) -> tuple[str, Any]:
     if name not in COMMANDS:
         raise ConfigError(f"unknown command {name!r}; valid: {', '.join(COMMANDS)}")
     cls = _load(COMMANDS[name].config)
-    if "policy" in getattr(cls, "__dataclass_fields__", {}):  # --method NAME is --policy NAME (the baselines' word)
-        rest = [("--policy" + a[len("--method"):]) if a == "--method" or a.startswith("--method=") else a
-                for a in rest]
+    method = [a == "--method" or a.startswith("--method=") for a in rest]
+    if any(method) and "policy" in getattr(cls, "__dataclass_fields__", {}):  # --method NAME is --policy NAME
+        rest = [("--policy" + a[len("--method"):]) if m else a for a, m in zip(rest, method)]
+        try:
+            return name, parse(cls, rest, prog=f"hiwe {name}", description=(cls.__doc__ or "").strip())
+        except ConfigError as e:  # said with the flag the user typed
+            raise ConfigError(str(e).replace("--policy", "--method")) from None
     return name, parse(cls, rest, prog=f"hiwe {name}", description=(cls.__doc__ or "").strip())
 
 

@@ -15,6 +15,8 @@ preset                 rows                                        tasks (the pa
 ``hgm-ablation``       HGM w/o rgb, w/o 3D point, w/o filter-C,     play_jenga, take_umbrella (Table HGM)
                        w/o filter-N, HGM
 ``pointer-ablation``   one row per registered pointer backend      all registered tasks
+``baselines``          HiWE, CaP, VoxPoser (``--method``; the       all registered tasks (Table 1's rows)
+                       baselines need an LLM planner backend)
 =====================  ==========================================  ==========================================
 
 Presets register in :data:`PRESETS` (the project's one registry mechanism); a third party adds its own with
@@ -120,6 +122,12 @@ PRESETS.add("world", Preset(
      ("sensor: left_shoulder camera lost", SENSOR | {"sensors.drop_camera": "left_shoulder"}),
      ("sensor: calibration 5 mm / 0.5 deg", SENSOR | {"sensors.extrinsic_mm": 5.0, "sensors.extrinsic_deg": 0.5})),
 ))
+#: Table 1's comparison rows (docs/baselines.md); each row labelled by :func:`_diff_label` with its PRIVILEGED inputs.
+PRESETS.add("baselines", Preset(
+    "baselines", "Table 1's rows: HiWE, Code-as-Policies and VoxPoser on the same tasks, seeds and language model "
+    "(CaP and VoxPoser read PRIVILEGED object states / segmentation)", (),
+    ((None, {"policy": "hiwe"}), (None, {"policy": "cap"}), (None, {"policy": "voxposer"})),
+))
 PRESETS.add("pointer-ablation", Preset(
     "pointer-ablation", "pointers: one row per registered pointer backend (oracle = PRIVILEGED upper bound)",
     (), _pointer_rows,
@@ -146,9 +154,16 @@ _SCRIPTED_PLANNERS = {"rules": "rules planner (scripted)"}
 _WORLDS = {"simulator": "simulator world (PRIVILEGED)", "sensor": "sensor-only world"}
 
 
+#: The option groups each method reads; a row's label lists the differences from the defaults in these only.
+_USED = {"hiwe": ("pointer.", "planner.", "hgm.", "motion.", "world.", "sensors."),
+         "cap": ("planner.", "program.", "motion."), "voxposer": ("planner.", "program.", "motion."),
+         "robopoint": ("pointer.", "motion.", "world.", "sensors.")}
+
+
 def _diff_label(agent: AgentConfig) -> str:
-    """``HiWE: <pointer> + <planner>`` plus the other options that differ from the defaults, e.g.
-    ``HiWE: oracle pointer (PRIVILEGED) + rules planner (scripted) [hgm.use_rgb=False]``."""
+    """The method and its inputs, PRIVILEGED ones named, plus the options it reads that differ from the defaults,
+    e.g. ``HiWE: oracle pointer (PRIVILEGED) + rules planner (scripted) + sensor-only world [hgm.use_rgb=False]``
+    or ``CaP: openai planner writing programs over simulator object states (PRIVILEGED)``."""
 
     def flat(d: dict, prefix: str = "") -> dict:
         out = {}
@@ -162,10 +177,20 @@ def _diff_label(agent: AgentConfig) -> str:
                    else ""))
     now, default = flat(to_dict(agent)), flat(to_dict(AgentConfig()))
     named = ("pointer.backend", "planner.backend", "world.backend")
-    diffs = [f"{k}={v}" for k, v in now.items() if default.get(k) != v and k not in named]
+    used = _USED[agent.policy]
+    diffs = [f"{k}={v}" for k, v in now.items()
+             if default.get(k) != v and k not in named and k.startswith(used)]
     p, b = agent.pointer.backend, agent.planner.backend
-    head = (f"HiWE: {_PRIVILEGED_POINTERS.get(p, f'{p} pointer')} + "
-            f"{_SCRIPTED_PLANNERS.get(b, f'{b} planner')} + {_WORLDS[agent.world.backend]}")
+    pointer, planner = _PRIVILEGED_POINTERS.get(p, f"{p} pointer"), _SCRIPTED_PLANNERS.get(b, f"{b} planner")
+    world = _WORLDS[agent.world.backend]
+    if agent.policy == "cap":
+        head = f"CaP: {planner} writing programs over simulator object states (PRIVILEGED)"
+    elif agent.policy == "voxposer":
+        head = f"VoxPoser: {planner} composing value maps over simulator segmentation (PRIVILEGED)"
+    elif agent.policy == "robopoint":
+        head = f"RoboPoint-style: {pointer} + fixed primitive + {world}"
+    else:
+        head = f"HiWE: {pointer} + {planner} + {world}"
     return head + (f" [{', '.join(diffs)}]" if diffs else "")
 
 
@@ -205,12 +230,16 @@ def resolve_variants(cfg: EvalConfig) -> list[Variant]:
 def _check_backends(v: Variant) -> None:
     from hiwe.perception import POINTERS
     from hiwe.planning.base import planner_class
+    from hiwe.planning.llm import LLMPlanner
 
     try:
         POINTERS.get(v.agent.pointer.backend)
-        planner_class(v.agent.planner.backend)
+        cls = planner_class(v.agent.planner.backend)
     except ConfigError as e:
         raise ConfigError(f"variant {v.name!r}: {e}") from None
+    if v.agent.policy in ("cap", "voxposer") and not issubclass(cls, LLMPlanner):
+        raise ConfigError(f"variant {v.name!r}: the {v.agent.policy} baseline writes programs with a language model; "
+                          f"choose --planner.backend openai or hf (planner {v.agent.planner.backend!r} writes none)")
 
 
 def resolve_tasks(cfg: EvalConfig) -> list[str]:

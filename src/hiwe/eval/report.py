@@ -17,6 +17,7 @@ Plots need matplotlib (``pip install 'hiwe[eval]'``); they are drawn with the Ag
 from __future__ import annotations
 
 import csv
+import textwrap
 from pathlib import Path
 
 from hiwe.errors import ConfigError, MissingDependencyError
@@ -102,7 +103,9 @@ def _finish(plt, fig, ax, columns: list[str], ylabel: str, title: str, n_variant
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     if n_variants > 1:
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+        legend = ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+        for t in legend.get_texts():  # a row label names its inputs: wrapped, so that the axes keep their width
+            t.set_text(textwrap.fill(t.get_text(), 48))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
