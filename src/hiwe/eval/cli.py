@@ -44,7 +44,9 @@ def cmd_presets(cfg: PresetsConfig) -> int:
         print(f"{name}: {preset.description}")
         print(f"    tasks: {', '.join(preset.tasks) if preset.tasks else 'all registered'}")
         for label, ov in preset.rows():
-            shown = label or "HiWE: the run's options (labelled by pointer and planner)"
+            method = {"cap": "CaP", "voxposer": "VoxPoser", "robopoint": "RoboPoint-style"}.get(
+                ov.get("policy"), "HiWE")
+            shown = label or f"{method}: the run's options (labelled by its inputs)"
             print(f"    - {shown}" + (f"  ({', '.join(f'{k}={v}' for k, v in ov.items())})" if ov else ""))
     return 0
 
