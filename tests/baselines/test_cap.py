@@ -105,3 +105,23 @@ def test_answers_without_code_are_typed_errors():
     assert extract_program("<think>hmm</think>pick('a')") == "pick('a')"
     with pytest.raises(ProgramSyntaxError):
         extract_program("<think>only thoughts</think>")
+
+
+@pytest.mark.slow
+def test_programs_are_cached_apart_from_plans_and_replayed(chat_server, llm_env):
+    chat_server.default = lambda body: ok(PUT)
+    agent = make_agent(cap_config(chat_server))
+    env = TaskEnv("put_block")
+    try:
+        first, _ = agent.run_episode(env, 2)
+        second, _ = agent.run_episode(env, 2)  # the same scene and prompt: answered from the cache
+    finally:
+        env.close()
+    assert first.success and second.success
+    assert len(chat_server.requests) == 1 and second.info["programs"] == first.info["programs"]
+    assert any(llm_env.rglob("*.json"))
+    # the 3DLLM planner on the same model and server is not answered with the cached program
+    from hiwe.planning.base import make_planner_from_config
+
+    planner = make_planner_from_config(cap_config(chat_server).planner)
+    assert planner._cache_identity() != agent.planner._cache_identity()
