@@ -14,7 +14,7 @@ $(BIN)/python:
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[dev,llm,vlm,train,eval,demos,viz]'
+	$(BIN)/pip install -q -e '.[dev,llm,vlm,train,eval,demos,viz,real]'
 	touch $@
 
 install: sysdeps $(VENV)/.installed  ## Python packages into .venv (+ Debian GL libraries when missing)

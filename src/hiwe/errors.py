@@ -189,6 +189,20 @@ class ExecutionError(MotionError):
     """The arm did not track the path (stalled, blocked, diverged)."""
 
 
+class SafetyError(MotionError):
+    """A command to a real arm was refused by the safety limits below the planner (:mod:`hiwe.real.safety`):
+    outside the workspace box or the joint limits, too large a step, too fast, non-finite, or sent after the
+    emergency stop. Nothing of the refused command reached the arm."""
+
+
+class WatchdogError(SafetyError):
+    """Commands stopped arriving within the watchdog period while the arm was moving: the emergency stop was sent."""
+
+
+class RobotConnectionError(MotionError):
+    """The real arm did not connect, enable or answer within its timeout."""
+
+
 # --- failures as values ---------------------------------------------------------------------------------------
 #: Failure stages that are not pipeline stages: a configuration error, the task's check alone, a bug (an exception
 #: that is no HiWEError), a worker process that died, an episode that ran past its time limit.
