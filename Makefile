@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 export MUJOCO_GL ?= egl
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
-# Debian libraries MuJoCo needs for offscreen (software EGL) rendering.
+# Debian libraries MuJoCo needs for offscreen (software EGL) rendering (and libusb-1.0-0 for pyrealsense2, below).
 DEB_GL := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libglvnd0
 
 .PHONY: install sysdeps testdeps demo test test-fast lint bench clean
@@ -19,10 +19,14 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 
 install: sysdeps $(VENV)/.installed  ## Python packages into .venv (+ Debian GL libraries when missing)
 
-sysdeps:  ## install the offscreen-rendering libraries only when they are missing
+sysdeps:  ## install the offscreen-rendering libraries and pyrealsense2's libusb only when they are missing
 	@if ! ldconfig -p | grep -q 'libEGL_mesa.so.0' || ! ldconfig -p | grep -q 'libEGL.so.1'; then \
 		echo "installing Debian packages for offscreen rendering: $(DEB_GL)"; \
 		$(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $(DEB_GL); \
+	fi
+	@if ! ldconfig -p | grep -q 'libusb-1.0.so.0'; then \
+		echo "installing Debian's libusb-1.0-0 (pyrealsense2)"; \
+		$(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq libusb-1.0-0; \
 	fi
 
 testdeps:  ## the headless browser the report test screenshots report.html with (Debian's chromium), when missing
