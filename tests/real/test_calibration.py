@@ -29,9 +29,9 @@ def _rot(axis, deg) -> np.ndarray:
     return cv2.Rodrigues(axis / np.linalg.norm(axis) * np.radians(deg))[0]
 
 
-def _T(R=np.eye(3), t=(0, 0, 0)) -> np.ndarray:
+def _T(R: np.ndarray | None = None, t=(0, 0, 0)) -> np.ndarray:
     T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, t
+    T[:3, :3], T[:3, 3] = np.eye(3) if R is None else R, t
     return T
 
 
