@@ -86,6 +86,10 @@ COMMANDS: dict[str, Command] = {
                        "hiwe.demos.collect:CollectConfig", "hiwe.demos.collect:cmd_collect"),
     "train bc": Command("train the keyframe behaviour-cloning policy on demonstrations (CPU, resumable, report)",
                         "hiwe.bc.train:TrainBCConfig", "hiwe.bc.train:cmd_train_bc"),
+    "real execute": Command("run a plan file on the Piper arm through its safety limits (a dry run by default)",
+                            "hiwe.commands.real:RealExecuteConfig", "hiwe.commands.real:cmd_real_execute"),
+    "real record": Command("record RealSense frames to a directory the replay camera plays back",
+                           "hiwe.commands.real:RealRecordConfig", "hiwe.commands.real:cmd_real_record"),
     "train data-scaling": Command("the data-scaling study: demonstrations -> policies -> success vs. demos (resumable)",
                                   "hiwe.bc.study:DataScalingConfig", "hiwe.bc.study:cmd_data_scaling"),
 }

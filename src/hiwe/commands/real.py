@@ -1,0 +1,117 @@
+"""``hiwe real execute`` and ``hiwe real record``: a plan on the Piper (a dry run by default), frames from the
+RealSense to a directory that :class:`hiwe.real.camera.ReplayCamera` plays back.
+
+::
+
+    hiwe real execute --plan plan.txt                               # dry run: the commands it would send, as JSONL
+    hiwe real execute --plan plan.txt --dry_run False --can can0    # the arm; shows the plan, waits for "y"
+    hiwe real record --output_dir frames/session1 --frames 30
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hiwe.errors import ConfigError
+from hiwe.real.execute import RealMotionConfig
+from hiwe.real.safety import SafetyLimits
+
+#: Joints (radians) of the dry run's virtual arm at the start: the TCP about (0.33, 0, 0.34) m.
+READY = (0.0, 1.0, -1.0, 0.0, 0.5, 0.0)
+
+
+@dataclass(frozen=True)
+class RealExecuteConfig:
+    """Run a plan file (the plan protocol's text or JSON) on the Piper through its safety limits."""
+
+    plan: str = ""
+    """the plan file (what hiwe plan prints, or a planner's answer)"""
+    dry_run: bool = True
+    """run on a virtual arm and write the commands instead of moving the real one"""
+    can: str = "can0"
+    """the real arm's CAN port (with --dry_run False)"""
+    confirm: bool = True
+    """show the plan and wait for "y" before the real arm moves (with --dry_run False)"""
+    start_joints: tuple[float, float, float, float, float, float] = READY
+    """the dry run's start joints, radians"""
+    output_dir: str = "outputs/real"
+    """where commands.jsonl (the dry run's command stream) and execute.json go"""
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
+    motion: RealMotionConfig = field(default_factory=RealMotionConfig)
+
+
+def cmd_real_execute(cfg: RealExecuteConfig) -> int:
+    """``hiwe real execute``: 0 when the plan ran, 2 when it was refused (nothing sent) or bad."""
+    from hiwe.planning.protocol import parse_plan
+    from hiwe.real.dryrun import DryRunSDK
+    from hiwe.real.execute import execute_plan
+    from hiwe.real.piper import PiperArm
+    from hiwe.types import Workspace
+
+    if not cfg.plan or not Path(cfg.plan).is_file():
+        raise ConfigError(f"--plan: no plan file {cfg.plan!r}")
+    box = Workspace(low=cfg.safety.box_low, high=cfg.safety.box_high)
+    plan = parse_plan(Path(cfg.plan).read_text(), box)
+    out = Path(cfg.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sdk = DryRunSDK(list(cfg.start_joints)) if cfg.dry_run else None
+    arm = PiperArm(sdk, cfg.safety) if sdk is not None else PiperArm.open(cfg.can, limits=cfg.safety)
+    arm.connect()
+    try:
+        if not cfg.dry_run and cfg.confirm:
+            print(plan.raw_text)
+            print(f"safety box {list(cfg.safety.box_low)} .. {list(cfg.safety.box_high)} m; "
+                  f"speed <= {cfg.safety.max_joint_speed_rad_s} rad/s. Move the arm? [y/N] ", end="", flush=True)
+            if sys.stdin.readline().strip().lower() != "y":
+                print("not moved")
+                return 1
+        try:
+            records = execute_plan(arm, plan, cfg.motion)
+        finally:
+            if sdk is not None:
+                sdk.write(out / "commands.jsonl")
+    finally:
+        if not cfg.dry_run:
+            arm.disconnect()
+    (out / "execute.json").write_text(json.dumps({"plan": cfg.plan, "dry_run": cfg.dry_run, "steps": records},
+                                                 indent=1))
+    sent = sum(r.get("points", 0) for r in records)
+    print(f"{'dry run: ' if cfg.dry_run else ''}{len(records)} steps, {sent} joint commands"
+          + (f"; commands: {out / 'commands.jsonl'}" if cfg.dry_run else ""))
+    return 0
+
+
+@dataclass(frozen=True)
+class RealRecordConfig:
+    """Record RealSense frames (RGB, aligned depth, K) to a directory for ``--camera replay:DIR``."""
+
+    output_dir: str = "outputs/real/frames"
+    """the recording's directory (frames are appended to an existing one)"""
+    frames: int = 30
+    """how many frames"""
+    serial: str = ""
+    """the camera's serial number (empty: the first one found)"""
+    width: int = 640
+    height: int = 480
+    fps: int = 30
+
+
+def cmd_real_record(cfg: RealRecordConfig) -> int:
+    """``hiwe real record``: 0 when every frame was written."""
+    from hiwe.real.camera import FrameRecorder, RealSenseCamera
+
+    if cfg.frames < 1:
+        raise ConfigError("--frames must be >= 1")
+    cam = RealSenseCamera(serial=cfg.serial or None, width=cfg.width, height=cfg.height, fps=cfg.fps)
+    cam.start()
+    try:
+        rec = FrameRecorder(cfg.output_dir)
+        for _ in range(cfg.frames):
+            rec.write(cam.read())
+    finally:
+        cam.stop()
+    print(f"{cfg.frames} frames in {cfg.output_dir}")
+    return 0
