@@ -4,13 +4,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from hiwe.errors import Failure
 from hiwe.types import Grasp, ObjectPoints2D, Observation, Plan, SceneDescription
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from hiwe.geometry.cloud import PointCloud
     from hiwe.grasping.hgm import HGMResult
 
@@ -131,3 +134,20 @@ class EpisodeArtefacts:
     cloud: PointCloud | None = None
     hgm_results: list[HGMResult] | None = None
     paths: list[dict] | None = None
+
+
+def frame_stepper(on_step: Callable[[Any], None] | None, on_frame: Callable[[np.ndarray], None] | None,
+                  frame_every: int) -> Callable[[Any], None]:
+    """The per-physics-step callback of an episode's motion: ``on_step(world)`` after every step, and
+    ``on_frame`` with a front-camera RGB frame every ``frame_every`` steps (a video)."""
+    calls = 0
+
+    def step(world: Any) -> None:
+        nonlocal calls
+        calls += 1
+        if on_step is not None:
+            on_step(world)
+        if on_frame is not None and calls % frame_every == 0:
+            on_frame(world.render_rgb("front"))
+
+    return step

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from episodes import run
 from llm_server import ok
 
 from hiwe.baselines.cap import SYSTEM_PROMPT, CaPAgent, extract_program
@@ -39,11 +40,7 @@ def test_cap_completes_a_task_with_a_served_program(task, answer, chat_server):
     chat_server.default = lambda body: ok(answer)
     agent = make_agent(cap_config(chat_server))
     assert isinstance(agent, CaPAgent)
-    env = TaskEnv(task)
-    try:
-        res, art = agent.run_episode(env, 0)
-    finally:
-        env.close()
+    res, art = run(agent, task, 0)
     assert res.success, res.failure_reason
     assert len(chat_server.requests) == 1
     sent = chat_server.requests[0]["body"]["messages"]
@@ -65,11 +62,7 @@ os.system('touch {marker}')
 def test_a_hostile_program_is_refused_fed_back_and_a_corrected_one_runs(chat_server, tmp_path):
     marker = tmp_path / "marker"
     chat_server.script = [ok(HOSTILE.format(marker=marker)), ok("pick('blok')\nplace_on('target')"), ok(PUT)]
-    env = TaskEnv("put_block")
-    try:
-        res, _ = make_agent(cap_config(chat_server)).run_episode(env, 1)
-    finally:
-        env.close()
+    res, _ = run(make_agent(cap_config(chat_server)), "put_block", 1)
     assert res.success, res.failure_reason
     assert not marker.exists()
     errors = res.info["attempt_errors"]
@@ -83,12 +76,7 @@ def test_a_hostile_program_is_refused_fed_back_and_a_corrected_one_runs(chat_ser
 @pytest.mark.slow
 def test_a_program_that_never_stops_ends_the_episode_in_the_plan_stage(chat_server):
     chat_server.default = lambda body: ok("while True:\n    x = 1")
-    env = TaskEnv("put_block")
-    try:
-        cfg = cap_config(chat_server, plan_retries=1)
-        res, _ = make_agent(cfg).run_episode(env, 0)
-    finally:
-        env.close()
+    res, _ = run(make_agent(cap_config(chat_server, plan_retries=1)), "put_block", 0)
     assert not res.success
     assert res.failure.stage == "plan" and res.failure.error_type == "ProgramLimitError"
     assert "evaluation steps" in res.failure.message and len(chat_server.requests) == 2

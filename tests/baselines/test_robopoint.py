@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from episodes import run
 
 from hiwe.baselines.robopoint import PrimitivePlanner, RoboPointAgent, pointed_state
-from hiwe.env import TaskEnv
 from hiwe.errors import PlanningError
 from hiwe.pipeline import AgentConfig, make_agent
 from hiwe.types import GripperCommand, SceneDescription, SceneObject, Workspace
@@ -53,11 +53,7 @@ def test_a_pointed_object_rests_on_the_table():
 def test_robopoint_completes_a_task_with_the_lite_pointer(task):
     agent = make_agent(AgentConfig(policy="robopoint"))
     assert isinstance(agent, RoboPointAgent)
-    env = TaskEnv(task)
-    try:
-        res, art = agent.run_episode(env, 0)
-    finally:
-        env.close()
+    res, art = run(agent, task, 0)
     assert res.success, res.failure_reason
     assert res.info["policy"] == "robopoint" and res.info["plan_text"].startswith("# robopoint fixed primitive")
     assert art.grasps == []  # no HGM: the primitive grasps where the points are
@@ -65,10 +61,6 @@ def test_robopoint_completes_a_task_with_the_lite_pointer(task):
 
 @pytest.mark.slow
 def test_a_task_without_a_primitive_fails_in_the_plan_stage():
-    env = TaskEnv("open_box")
-    try:
-        res, _ = make_agent(AgentConfig(policy="robopoint")).run_episode(env, 1)
-    finally:
-        env.close()
+    res, _ = run(make_agent(AgentConfig(policy="robopoint")), "open_box", 1)
     assert not res.success and res.failure.stage == "plan"
     assert "no fixed primitive" in res.failure.message

@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
+from episodes import run
 from llm_server import ok
 
 from hiwe.baselines.voxposer import SYSTEM_PROMPT, MapPlanner, VoxelGrid, VoxPoserAgent
-from hiwe.env import TaskEnv
 from hiwe.errors import ProgramRuntimeError
 from hiwe.pipeline import AgentConfig, make_agent
 from hiwe.planning.config import OpenAIPlannerConfig, PlannerConfig
@@ -17,14 +17,13 @@ from hiwe.types import GripperCommand, Workspace
 
 pytest.importorskip("openai")
 
-#: A put program in the style of the prompt's first example.
-PUT = """```python
-block = detect('block')
-target = detect('target')
+def pick_program(name: str) -> str:
+    """A VoxPoser-style program that moves above ``name``, grasps it and lifts it 15 cm."""
+    return f"""block = detect({name!r})
 i, j, k = block['position']
 top = block['aabb'][1][2]
 rotation_map = get_empty_rotation_map()
-rotation_map[:, :, :] = grasp_yaw('block')
+rotation_map[:, :, :] = grasp_yaw({name!r})
 above = get_empty_affordance_map()
 above[i, j, top + cm2index(8, 'z')] = 1
 gripper_map = get_empty_gripper_map()
@@ -38,6 +37,11 @@ execute(grasp, rotation_map=rotation_map, gripper_map=gripper_map)
 lift = get_empty_affordance_map()
 lift[i, j, k + cm2index(15, 'z')] = 1
 execute(lift)
+"""
+
+
+#: Put, in the style of the prompt's first example: pick, then carry above the target and release.
+PUT = "```python\n" + pick_program("block") + """target = detect('target')
 ti, tj, tk = target['position']
 h = target['aabb'][1][2] + (k - block['aabb'][0][2]) + cm2index(2, 'z')
 carry = get_empty_affordance_map()
@@ -50,28 +54,8 @@ gripper_map[ti, tj, h] = 1
 execute(drop, gripper_map=gripper_map)
 ```"""
 
-#: A pick program that keeps the path away from a map region.
-LIFT = """```python
-block = detect('red block')
-i, j, k = block['position']
-top = block['aabb'][1][2]
-rotation_map = get_empty_rotation_map()
-rotation_map[:, :, :] = grasp_yaw('red block')
-above = get_empty_affordance_map()
-above[i, j, top + cm2index(8, 'z')] = 1
-gripper_map = get_empty_gripper_map()
-gripper_map[i, j, top + cm2index(8, 'z')] = 1
-execute(above, rotation_map=rotation_map, gripper_map=gripper_map)
-grasp = get_empty_affordance_map()
-grasp[i, j, k] = 1
-gripper_map = get_empty_gripper_map()
-gripper_map[i, j, k] = 0
-execute(grasp, rotation_map=rotation_map, gripper_map=gripper_map)
-lift = get_empty_affordance_map()
-lift[i, j, k + cm2index(15, 'z')] = 1
-execute(lift)
-```"""
-
+#: Pick and lift the red block.
+LIFT = "```python\n" + pick_program("red block") + "```"
 
 #: The prompt's push example, for the push task's names.
 PUSH = "```python\n" + SYSTEM_PROMPT.split("# Query: slide the cube onto the goal patch.\n")[1].replace(
@@ -90,11 +74,7 @@ def test_voxposer_completes_a_task_with_a_served_program(task, answer, chat_serv
     chat_server.default = lambda body: ok(answer)
     agent = make_agent(voxposer_config(chat_server))
     assert isinstance(agent, VoxPoserAgent)
-    env = TaskEnv(task)
-    try:
-        res, art = agent.run_episode(env, 0)
-    finally:
-        env.close()
+    res, art = run(agent, task, 0)
     assert res.success, res.failure_reason
     sent = chat_server.requests[0]["body"]["messages"]
     assert sent[0]["content"] == SYSTEM_PROMPT and "# Query: " in sent[1]["content"]
@@ -158,11 +138,7 @@ def test_a_hostile_map_program_is_refused_and_nothing_runs(chat_server, tmp_path
     marker = tmp_path / "marker"
     walk = f"f = detect.__class__\nopen('{marker}', 'w')"
     chat_server.script = [ok(walk), ok(PUT)]
-    env = TaskEnv("put_block")
-    try:
-        res, _ = make_agent(voxposer_config(chat_server)).run_episode(env, 0)
-    finally:
-        env.close()
+    res, _ = run(make_agent(voxposer_config(chat_server)), "put_block", 0)
     assert res.success, res.failure_reason
     assert not marker.exists()
     assert res.info["attempt_errors"][0].startswith("ProgramRefusedError: line 1")

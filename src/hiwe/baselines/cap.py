@@ -213,7 +213,7 @@ class ProgramAgent:
         """One episode: returns (EpisodeResult, EpisodeArtefacts); a HiWEError ends it with that stage recorded."""
         from hiwe.errors import HiWEError, failure_from_exception, task_check_failure
         from hiwe.motion.plan_executor import execute_plan
-        from hiwe.outcome import EpisodeArtefacts, EpisodeResult
+        from hiwe.outcome import EpisodeArtefacts, EpisodeResult, frame_stepper
 
         sampled = env.reset(seed)
         instruction = instruction or sampled
@@ -221,16 +221,7 @@ class ProgramAgent:
         rng = np.random.default_rng(seed)
         timings: dict[str, float] = {"observe": 0.0, "plan": 0.0, "motion": 0.0}
         art = EpisodeArtefacts()
-        calls = 0
-
-        def step_cb(w) -> None:
-            nonlocal calls
-            calls += 1
-            if on_step is not None:
-                on_step(w)
-            if on_frame is not None and calls % frame_every == 0:
-                on_frame(w.render_rgb("front"))
-
+        step_cb = frame_stepper(on_step, on_frame, frame_every)
         if on_step is not None:
             on_step(world)
         if on_frame is not None:

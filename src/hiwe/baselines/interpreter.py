@@ -405,6 +405,16 @@ class _Interpreter:
             raise ProgramRuntimeError(f"line {self.line or line}: {type(e).__name__}: {e}",
                                       line=self.line or line) from None
 
+    def _loop_body(self, node: ast.For | ast.While, frame: _Frame) -> bool:
+        """Run a loop's body once; True when it ended with ``break``."""
+        try:
+            self._block(node.body, frame)
+        except _Break:
+            return True
+        except _Continue:
+            pass
+        return False
+
     def _stmt_inner(self, node: ast.stmt, frame: _Frame) -> None:
         if isinstance(node, ast.Expr):
             self._eval(node.value, frame)
@@ -423,26 +433,18 @@ class _Interpreter:
             for item in (seq if isinstance(seq, range) else list(seq)):
                 self._tick(node)
                 self._assign(node.target, item, frame)
-                try:
-                    self._block(node.body, frame)
-                except _Break:
+                if self._loop_body(node, frame):
                     broke = True
                     break
-                except _Continue:
-                    continue
             if not broke:
                 self._block(node.orelse, frame)
         elif isinstance(node, ast.While):
             broke = False
             while self._truth(self._eval(node.test, frame)):
                 self._tick(node)
-                try:
-                    self._block(node.body, frame)
-                except _Break:
+                if self._loop_body(node, frame):
                     broke = True
                     break
-                except _Continue:
-                    continue
             if not broke:
                 self._block(node.orelse, frame)
         elif isinstance(node, ast.Break):

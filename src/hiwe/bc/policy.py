@@ -89,7 +89,7 @@ class BCAgent:
         from hiwe.demos.episode import Recorder
         from hiwe.geometry.rotations import yaw_of
         from hiwe.motion.plan_executor import execute_plan
-        from hiwe.outcome import EpisodeArtefacts, EpisodeResult
+        from hiwe.outcome import EpisodeArtefacts, EpisodeResult, frame_stepper
         from hiwe.types import GripperCommand, Plan, Waypoint
 
         sampled = env.reset(seed)
@@ -101,16 +101,7 @@ class BCAgent:
             self._recorder = Recorder(world, image_size=self.image_size, cameras=self.cameras)
         rng = np.random.default_rng(seed)
         timings: dict[str, float] = {"observe": 0.0, "policy": 0.0, "motion": 0.0}
-        calls = 0
-
-        def step_cb(w) -> None:
-            nonlocal calls
-            calls += 1
-            if on_step is not None:
-                on_step(w)
-            if on_frame is not None and calls % frame_every == 0:
-                on_frame(w.render_rgb("front"))
-
+        step_cb = frame_stepper(on_step, on_frame, frame_every)
         if on_step is not None:
             on_step(world)
         sim0, failure, success, keys, ev = world.data.time, None, False, [], None
