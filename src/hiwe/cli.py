@@ -88,6 +88,8 @@ COMMANDS: dict[str, Command] = {
                         "hiwe.bc.train:TrainBCConfig", "hiwe.bc.train:cmd_train_bc"),
     "real execute": Command("run a plan file on the Piper arm through its safety limits (a dry run by default)",
                             "hiwe.commands.real:RealExecuteConfig", "hiwe.commands.real:cmd_real_execute"),
+    "real run": Command("one episode on the real cell: camera, pointer, planner, the Piper (a dry run by default)",
+                        "hiwe.commands.real:RealRunConfig", "hiwe.commands.real:cmd_real_run"),
     "real record": Command("record RealSense frames to a directory the replay camera plays back",
                            "hiwe.commands.real:RealRecordConfig", "hiwe.commands.real:cmd_real_record"),
     "train data-scaling": Command("the data-scaling study: demonstrations -> policies -> success vs. demos (resumable)",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from test_execute import PICK
 
 from hiwe.cli import main
@@ -36,8 +37,66 @@ def test_a_plan_outside_the_box_exits_2_and_sends_no_motion(tmp_path, capsys):
 
 
 def test_record_without_a_camera_is_a_clear_error(tmp_path, capsys):
-    import pytest
-
     pytest.importorskip("pyrealsense2")
     assert main(["real", "record", "--output_dir", str(tmp_path / "f"), "--frames", "2"]) == 2
     assert "could not be started" in capsys.readouterr().err
+
+
+#: Rules-planner heights within the Piper's top-down reach (it points straight down only up to about z = 0.08 m
+#: at 0.37 m from its base; the defaults are the Panda's).
+PIPER_RULES = ["--planner.rules.pregrasp_height", "0.03", "--planner.rules.lift_z", "0.075",
+               "--planner.rules.retreat_height", "0.02", "--planner.rules.push_tilt_deg", "20"]
+
+
+def _replayed_scene(tmp_path):
+    """One front-camera frame of the put_block scene (seed 0), recorded as a replay directory."""
+    from hiwe.env import TaskEnv
+    from hiwe.real.camera import FrameRecorder
+
+    env = TaskEnv("put_block")
+    try:
+        env.reset(0)
+        FrameRecorder(tmp_path / "frames").write(env.world.render("front", segmentation=False))
+    finally:
+        env.close()
+    return tmp_path / "frames"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("instruction", ["put the block on the target", "push the block onto the target"])
+def test_a_real_run_on_replayed_frames_produces_a_guarded_command_stream(tmp_path, capsys, instruction):
+    frames = _replayed_scene(tmp_path)
+    out = tmp_path / "run"
+    rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", instruction, "--output_dir", str(out),
+               *PIPER_RULES])
+    assert rc == 0, capsys.readouterr().out
+    ep = json.loads((out / "real_episode.json").read_text())
+    assert ep["failure"] is None and ep["pointer_answer"].startswith("{") and "block" in ep["pointer_answer"]
+    cmds = [json.loads(line) for line in (out / "commands.jsonl").read_text().splitlines()]
+    joints = np.array([c["joints_rad"] for c in cmds if c["call"] == "JointCtrl"])
+    assert len(joints) > 20
+    kin = PiperKinematics()
+    for q in joints:
+        assert kin.within_limits(q)
+        assert 0.005 <= kin.fk(q)[2, 3] <= 0.5
+    strokes = [c["stroke_m"] for c in cmds if c["call"] == "GripperCtrl"]
+    assert 0.0 in strokes[1:]  # the gripper closed (to grasp, or the fingers closed for the push)
+
+
+@pytest.mark.slow
+def test_an_unreachable_plan_fails_before_any_motion(tmp_path):
+    frames = _replayed_scene(tmp_path)
+    out = tmp_path / "run"
+    rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", "put the block on the target",
+               "--output_dir", str(out)])  # the rules planner's Panda heights: out of the Piper's reach
+    assert rc == 1
+    ep = json.loads((out / "real_episode.json").read_text())
+    assert ep["failure"]["stage"] == "motion" and ep["failure"]["error_type"] == "IKError"
+    calls = [json.loads(line)["call"] for line in (out / "commands.jsonl").read_text().splitlines()]
+    assert "JointCtrl" not in calls  # every waypoint is solved before the first command
+
+
+def test_the_oracle_pointer_is_refused_on_the_real_cell(tmp_path, capsys):
+    assert main(["real", "run", "--instruction", "pick up the cup", "--pointer.backend", "oracle",
+                 "--output_dir", str(tmp_path)]) == 2
+    assert "the real cell has none" in capsys.readouterr().err

@@ -6,6 +6,7 @@ RealSense to a directory that :class:`hiwe.real.camera.ReplayCamera` plays back.
     hiwe real execute --plan plan.txt                               # dry run: the commands it would send, as JSONL
     hiwe real execute --plan plan.txt --dry_run False --can can0    # the arm; shows the plan, waits for "y"
     hiwe real record --output_dir frames/session1 --frames 30
+    hiwe real run --camera replay:frames/session1 --instruction "put the red block on the target"   # dry run
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hiwe.errors import ConfigError
+from hiwe.perception.config import PointerConfig
+from hiwe.planning.config import PlannerConfig
 from hiwe.real.execute import RealMotionConfig
 from hiwe.real.safety import SafetyLimits
 
@@ -115,3 +118,82 @@ def cmd_real_record(cfg: RealRecordConfig) -> int:
         cam.stop()
     print(f"{cfg.frames} frames in {cfg.output_dir}")
     return 0
+
+
+@dataclass(frozen=True)
+class RealRunConfig:
+    """One episode on the real cell: the camera's frame, the pointer, the planner and the arm (a dry run by default).
+    No obstacle points and no HGM refinement yet (docs/real-robot.md)."""
+
+    instruction: str = ""
+    """what to do"""
+    camera: str = "realsense"
+    """realsense (the device; --serial) or replay:DIR (frames recorded by hiwe real record)"""
+    serial: str = ""
+    """the RealSense's serial number (empty: the first found)"""
+    cell: str = ""
+    """the cell file of the calibration (the camera's pose); a replayed recording carries its own pose"""
+    dry_run: bool = True
+    """run on a virtual arm and write the commands instead of moving the real one"""
+    can: str = "can0"
+    """the real arm's CAN port (with --dry_run False)"""
+    start_joints: tuple[float, float, float, float, float, float] = READY
+    """the dry run's start joints, radians"""
+    output_dir: str = "outputs/real/run"
+    """real_episode.json and (dry run) commands.jsonl"""
+    pointer: PointerConfig = field(default_factory=PointerConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
+    motion: RealMotionConfig = field(default_factory=RealMotionConfig)
+
+
+def _camera(cfg: RealRunConfig):
+    from hiwe.real.calibration import read_cell
+    from hiwe.real.camera import RealSenseCamera, ReplayCamera
+
+    if cfg.camera.startswith("replay:"):
+        cam = ReplayCamera(cfg.camera[len("replay:"):])
+    elif cfg.camera == "realsense":
+        pose = read_cell(cfg.cell)["T_base_camera"] if cfg.cell else None
+        if pose is None and not cfg.dry_run:
+            raise ConfigError("--cell: the real arm needs the camera's calibrated pose (the cell file)")
+        cam = RealSenseCamera(serial=cfg.serial or None, T_world_camera=pose)
+    else:
+        raise ConfigError(f"--camera must be realsense or replay:DIR, got {cfg.camera!r}")
+    cam.start()
+    return cam
+
+
+def cmd_real_run(cfg: RealRunConfig) -> int:
+    """``hiwe real run``: 0 when every stage ran, 1 when a stage failed (recorded in real_episode.json)."""
+    from hiwe.perception.config import make_pointer
+    from hiwe.planning.base import make_planner_from_config
+    from hiwe.real.dryrun import DryRunSDK
+    from hiwe.real.episode import run_real_episode
+    from hiwe.real.piper import PiperArm
+
+    if not cfg.instruction.strip():
+        raise ConfigError("--instruction: say what to do")
+    if cfg.pointer.backend == "oracle":
+        raise ConfigError("--pointer.backend oracle reads the simulator's masks: the real cell has none; use lite, "
+                          "qwen or openai")
+    pointer, planner = make_pointer(cfg.pointer), make_planner_from_config(cfg.planner)
+    out = Path(cfg.output_dir)
+    cam = _camera(cfg)
+    sdk = DryRunSDK(list(cfg.start_joints)) if cfg.dry_run else None
+    arm = PiperArm(sdk, cfg.safety) if sdk is not None else PiperArm.open(cfg.can, limits=cfg.safety)
+    arm.connect()
+    try:
+        ep = run_real_episode(cam, arm, pointer, planner, cfg.instruction, motion=cfg.motion, out_dir=out)
+    finally:
+        cam.stop()
+        if sdk is not None:
+            sdk.write(out / "commands.jsonl")
+        else:
+            arm.disconnect()
+    print(f"pointer: {ep.pointer_answer}")
+    print(ep.plan_text)
+    if ep.failure is not None:
+        print(f"failed in {ep.failure['stage']}: {ep.failure['error_type']}: {ep.failure['message']}")
+    print(f"{'dry run: ' if cfg.dry_run else ''}{len(ep.steps)} steps; {out / 'real_episode.json'}")
+    return 0 if ep.ok else 1

@@ -12,7 +12,9 @@ cell): the safety box, the joint limits and the speed limits are what bound the 
 Orientation: a waypoint's ``approach`` and ``yaw_deg`` give the TCP rotation of
 :func:`hiwe.geometry.rotations.gripper_rotation` (columns: finger-closing axis, y, approach); the Piper's TCP frame
 is taken to close its fingers along its x axis and to approach along z (check this on your arm before the first
-motion; ``closing_axis`` in :class:`RealMotionConfig` swaps it to y).
+motion; ``closing_axis`` in :class:`RealMotionConfig` swaps it to y). A grasp yaw and the same yaw turned by 180
+degrees are the same grasp for a parallel gripper: the one within the joint limits (or nearer the current joints)
+is used.
 """
 
 from __future__ import annotations
@@ -74,6 +76,35 @@ def _densify(path: list[np.ndarray], step: float) -> list[np.ndarray]:
     return out
 
 
+#: A half turn about the TCP's approach axis: the same grasp for a symmetric parallel gripper.
+_FLIP = np.diag([-1.0, -1.0, 1.0])
+
+
+def _reachable(kin, goal: np.ndarray, q: np.ndarray, flip: bool) -> np.ndarray:
+    """``goal``, or its half turn about the approach axis (a parallel gripper's fingers are interchangeable) when
+    only that one is within the joint limits; of two reachable ones, the one nearer the joints ``q``.
+
+    Raises:
+        IKError: neither is reachable.
+    """
+    from hiwe.errors import IKError
+
+    options = [goal]
+    if flip:
+        twin = goal.copy()
+        twin[:3, :3] = goal[:3, :3] @ _FLIP
+        options.append(twin)
+    found, last = [], None
+    for T in options:
+        try:
+            found.append((float(np.max(np.abs(kin.ik(T, q) - q))), T))
+        except IKError as e:
+            last = e
+    if not found:
+        raise last  # type: ignore[misc]
+    return min(found, key=lambda f: f[0])[1]
+
+
 def plan_joint_paths(arm: PiperArm, plan: Plan, cfg: RealMotionConfig, q0: np.ndarray) -> list:
     """Each step of ``plan`` as a joint path (N, 6) radians or a gripper command, from joints ``q0``.
 
@@ -88,6 +119,7 @@ def plan_joint_paths(arm: PiperArm, plan: Plan, cfg: RealMotionConfig, q0: np.nd
             out.append(step)
             continue
         start, goal = kin.fk(q), tcp_target(step, kin.fk(q), cfg)
+        goal = _reachable(kin, goal, q, flip=step.approach is not None)
         if step.linear:
             n = max(1, int(np.ceil(np.linalg.norm(goal[:3, 3] - start[:3, 3]) / cfg.linear_step_m)))
             qs = [q]

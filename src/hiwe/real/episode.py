@@ -1,0 +1,101 @@
+"""One episode on the real cell: camera frame -> pointer -> lifting -> planner -> the arm, through its safety limits.
+
+The stages are HiWE's own (any pointer and planner backend); what differs from simulation is what they read: the
+camera's frame (RGB, depth, K and the calibrated pose, no segmentation), the arm's measured joints and gripper,
+and nothing else. The scene description has **no obstacle points** (the world model, which finds them from sensors
+in simulation, is not yet wired to the real cell) and no HGM refinement of grasps (the plan's grasp waypoints are
+executed as written). The motion is :func:`hiwe.real.execute.execute_plan`: every waypoint checked against the
+safety box and every joint command against the guard; with a :class:`~hiwe.real.dryrun.DryRunSDK` nothing moves and
+the command stream is written instead.
+
+Frames: the arm's base frame is the world frame (the calibration's ``T_base_camera`` is the frames' pose).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hiwe.errors import HiWEError, failure_from_exception
+from hiwe.geometry.lifting import lift_scene
+from hiwe.real.execute import RealMotionConfig, execute_plan
+from hiwe.real.piper import PiperArm
+from hiwe.types import Observation, Workspace
+
+
+@dataclass
+class RealEpisode:
+    """What one real-cell episode produced (every field set up to the stage it reached).
+
+    Attributes:
+        instruction: the instruction.
+        pointer_answer: the pointer's answer text.
+        plan_text: the planner's plan.
+        steps: the executed steps (kind, joint points, seconds).
+        failure: ``{"stage", "error_type", "message"}`` of the error that ended it, or None.
+        timings_s: stage -> wall seconds.
+    """
+
+    instruction: str
+    pointer_answer: str = ""
+    plan_text: str = ""
+    steps: list[dict] = field(default_factory=list)
+    failure: dict[str, str] | None = None
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when every stage ran (the real task's success is judged by the person watching)."""
+        return self.failure is None
+
+
+def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, instruction: str, *,
+                     motion: RealMotionConfig | None = None, out_dir: str | Path | None = None) -> RealEpisode:
+    """Observe with ``camera``, point, lift, plan and execute on ``arm`` (see the module docstring).
+
+    A :class:`~hiwe.errors.HiWEError` of any stage ends the episode with that stage recorded (nothing after it
+    runs); ``out_dir`` gets ``real_episode.json``.
+    """
+    ep = RealEpisode(instruction=instruction)
+    t = time.perf_counter()
+
+    def lap(name: str) -> None:
+        nonlocal t
+        now = time.perf_counter()
+        ep.timings_s[name] = round(now - t, 4)
+        t = now
+
+    try:
+        frame = camera.read()
+        q = arm.joints()
+        obs = Observation(cameras={frame.name: frame}, instruction=instruction,
+                          gripper_open=arm.gripper_width() > 0.01, tcp_position=arm.kin.fk(q)[:3, 3],
+                          joint_positions=q, finger_width=arm.gripper_width())
+        lap("observe")
+        pointed = pointer.point(frame, instruction)
+        ep.pointer_answer = pointed.raw_text
+        lap("point")
+        lo = arm.guard.limits.box_low
+        # the planner's workspace: the safety box down to the table (objects rest on it; the waypoints are checked
+        # against the box itself before the arm moves)
+        box = Workspace(low=(lo[0], lo[1], min(lo[2], 0.0)), high=arm.guard.limits.box_high)
+        scene = lift_scene(obs, pointed, box, obstacles=False)
+        lap("lift")
+        plan = planner.plan(scene, rng=np.random.default_rng(0))
+        ep.plan_text = plan.raw_text
+        lap("plan")
+        ep.steps = execute_plan(arm, plan, motion)
+        lap("motion")
+    except HiWEError as e:
+        f = failure_from_exception(e)
+        ep.failure = {"stage": str(f.stage), "error_type": f.error_type, "message": f.message}
+    if out_dir is not None:
+        p = Path(out_dir)
+        p.mkdir(parents=True, exist_ok=True)
+        (p / "real_episode.json").write_text(json.dumps(ep.__dict__, indent=1, default=str))
+    return ep
