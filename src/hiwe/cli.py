@@ -90,6 +90,8 @@ COMMANDS: dict[str, Command] = {
                             "hiwe.commands.real:RealExecuteConfig", "hiwe.commands.real:cmd_real_execute"),
     "real run": Command("one episode on the real cell: camera, pointer, planner, the Piper (a dry run by default)",
                         "hiwe.commands.real:RealRunConfig", "hiwe.commands.real:cmd_real_run"),
+    "real calibrate": Command("eye-to-hand calibration: poses with the board on the gripper -> the cell file",
+                              "hiwe.commands.real:RealCalibrateConfig", "hiwe.commands.real:cmd_real_calibrate"),
     "real record": Command("record RealSense frames to a directory the replay camera plays back",
                            "hiwe.commands.real:RealRecordConfig", "hiwe.commands.real:cmd_real_record"),
     "train data-scaling": Command("the data-scaling study: demonstrations -> policies -> success vs. demos (resumable)",

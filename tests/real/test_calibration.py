@@ -103,3 +103,39 @@ def test_too_few_views_and_unknown_cell_files_are_typed_errors(tmp_path):
     (tmp_path / "old.json").write_text('{"version": 0}')
     with pytest.raises(CalibrationError, match="version 0"):
         read_cell(tmp_path / "old.json")
+
+
+@pytest.mark.slow
+def test_hiwe_real_calibrate_moves_through_the_poses_and_writes_the_cell(tmp_path, capsys):
+    """The capture loop end to end: the (dry-run) arm visits the poses through its guard; the replayed frames are the
+    board, mounted on the gripper, drawn where a camera at a known pose sees it at each of those poses."""
+    import json
+
+    from hiwe.cli import main
+    from hiwe.real.camera import FrameRecorder
+    from hiwe.real.kinematics import PiperKinematics
+    from hiwe.types import CameraFrame
+
+    spec, kin = CharucoSpec(), PiperKinematics()
+    ready = np.array([0.0, 1.0, -1.0, 0.0, 0.5, 0.0])
+    R_bc = np.array([[0, -1, 0], [-1, 0, 0], [0, 0, -1]]) @ _rot([1, 0, 0], -25)
+    T_bc = _T(R_bc, (0.75, 0.02, 0.65))
+    # the mount: at the ready pose the board faces the camera, 0.6 m in front of it
+    T_gb = np.linalg.inv(kin.fk(ready)) @ T_bc @ _T(np.eye(3), (-0.07, -0.10, 0.6))
+    rng = np.random.default_rng(3)
+    poses = [ready + rng.uniform(-1, 1, 6) * np.array([0.12, 0.08, 0.08, 0.25, 0.25, 0.3]) for _ in range(12)]
+    rec = FrameRecorder(tmp_path / "frames")
+    for q in poses:
+        T_cb = np.linalg.inv(T_bc) @ kin.fk(q) @ T_gb
+        rgb = render(spec, T_cb)
+        rec.write(CameraFrame(name="realsense", rgb=rgb, depth=np.full(rgb.shape[:2], np.nan, np.float32), K=K,
+                              T_world_camera=np.eye(4)))
+    (tmp_path / "poses.json").write_text(json.dumps([q.tolist() for q in poses]))
+    rc = main(["real", "calibrate", "--poses", str(tmp_path / "poses.json"), "--camera",
+               f"replay:{tmp_path / 'frames'}", "--cell", str(tmp_path / "cell.json")])
+    assert rc == 0, capsys.readouterr().err
+    cell = read_cell(tmp_path / "cell.json")
+    err_mm = np.linalg.norm(cell["T_base_camera"][:3, 3] - T_bc[:3, 3]) * 1000
+    dR = cell["T_base_camera"][:3, :3].T @ T_bc[:3, :3]
+    assert err_mm < 2.0 and np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1))) < 0.2
+    assert cell["calibration"]["views"] >= 10

@@ -7,6 +7,7 @@ RealSense to a directory that :class:`hiwe.real.camera.ReplayCamera` plays back.
     hiwe real execute --plan plan.txt --dry_run False --can can0    # the arm; shows the plan, waits for "y"
     hiwe real record --output_dir frames/session1 --frames 30
     hiwe real run --camera replay:frames/session1 --instruction "put the red block on the target"   # dry run
+    hiwe real calibrate --poses poses.json --dry_run False --cell cell.json        # eye-to-hand, board on the gripper
 """
 
 from __future__ import annotations
@@ -197,3 +198,64 @@ def cmd_real_run(cfg: RealRunConfig) -> int:
         print(f"failed in {ep.failure['stage']}: {ep.failure['error_type']}: {ep.failure['message']}")
     print(f"{'dry run: ' if cfg.dry_run else ''}{len(ep.steps)} steps; {out / 'real_episode.json'}")
     return 0 if ep.ok else 1
+
+
+@dataclass(frozen=True)
+class RealCalibrateConfig:
+    """Eye-to-hand calibration: move the arm (holding the ChArUco board) through joint poses, capture, solve, write
+    the cell file (docs/real-robot.md)."""
+
+    poses: str = ""
+    """a JSON file: a list of joint vectors (6 radians each), 10-20 poses with varied rotations"""
+    camera: str = "realsense"
+    """realsense, or replay:DIR (frames recorded at the same poses, in order)"""
+    serial: str = ""
+    """the RealSense's serial number (empty: the first found)"""
+    cell: str = "outputs/real/cell.json"
+    """the cell file to write"""
+    dry_run: bool = True
+    """move a virtual arm (with --camera replay:DIR: a check of the solver on recorded views)"""
+    can: str = "can0"
+    start_joints: tuple[float, float, float, float, float, float] = READY
+    settle_s: float = 0.5
+    """wait after each motion before the frame, seconds"""
+    squares_x: int = 5
+    squares_y: int = 7
+    square_m: float = 0.03
+    marker_m: float = 0.022
+    dictionary: str = "DICT_5X5_100"
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
+
+
+def cmd_real_calibrate(cfg: RealCalibrateConfig) -> int:
+    """``hiwe real calibrate``: 0 when the cell file was written."""
+    import numpy as np
+
+    from hiwe.real.calibrate import capture_and_solve
+    from hiwe.real.calibration import CharucoSpec
+    from hiwe.real.dryrun import DryRunSDK
+    from hiwe.real.piper import PiperArm
+
+    if not cfg.poses or not Path(cfg.poses).is_file():
+        raise ConfigError(f"--poses: no poses file {cfg.poses!r}")
+    try:
+        poses = [np.asarray(q, dtype=float).reshape(6) for q in json.loads(Path(cfg.poses).read_text())]
+    except (ValueError, TypeError) as e:
+        raise ConfigError(f"--poses: {cfg.poses} must be a JSON list of 6-joint lists ({e})") from None
+    run = RealRunConfig(camera=cfg.camera, serial=cfg.serial, dry_run=True)  # the camera alone: no pose needed yet
+    cam = _camera(run)
+    sdk = DryRunSDK(list(cfg.start_joints)) if cfg.dry_run else None
+    arm = PiperArm(sdk, cfg.safety) if sdk is not None else PiperArm.open(cfg.can, limits=cfg.safety)
+    arm.connect()
+    spec = CharucoSpec(cfg.squares_x, cfg.squares_y, cfg.square_m, cfg.marker_m, cfg.dictionary)
+    try:
+        result, report = capture_and_solve(arm, cam, poses, spec=spec, settle_s=cfg.settle_s if not cfg.dry_run
+                                           else 0.0, cell=cfg.cell)
+    finally:
+        cam.stop()
+        if sdk is None:
+            arm.disconnect()
+    print(f"{report['views']} of {report['poses']} poses used; residual {report['residual_mm']:.2f} mm, "
+          f"{report['residual_deg']:.3f} deg; camera at {np.round(result.T_base_camera[:3, 3], 4).tolist()} m; "
+          f"cell file: {cfg.cell}")
+    return 0
