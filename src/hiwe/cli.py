@@ -127,13 +127,15 @@ def parse_command(argv: Sequence[str]) -> tuple[str, Any]:
         raise ConfigError(f"unknown command {name!r}; valid: {', '.join(COMMANDS)}")
     cls = _load(COMMANDS[name].config)
     method = [a == "--method" or a.startswith("--method=") for a in rest]
-    if any(method) and "policy" in getattr(cls, "__dataclass_fields__", {}):  # --method NAME is --policy NAME
+    renamed = any(method) and "policy" in getattr(cls, "__dataclass_fields__", {})
+    if renamed:  # --method NAME is --policy NAME
         rest = [("--policy" + a[len("--method"):]) if m else a for a, m in zip(rest, method)]
-        try:
-            return name, parse(cls, rest, prog=f"hiwe {name}", description=(cls.__doc__ or "").strip())
-        except ConfigError as e:  # said with the flag the user typed
+    try:
+        return name, parse(cls, rest, prog=f"hiwe {name}", description=(cls.__doc__ or "").strip())
+    except ConfigError as e:
+        if renamed:  # said with the flag the user typed
             raise ConfigError(str(e).replace("--policy", "--method")) from None
-    return name, parse(cls, rest, prog=f"hiwe {name}", description=(cls.__doc__ or "").strip())
+        raise
 
 
 def main(argv: Sequence[str] | None = None) -> int:

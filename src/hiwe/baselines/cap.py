@@ -127,9 +127,9 @@ class CaPPlanner(ProgramPlanner):
         return [{"role": "system", "content": SYSTEM_PROMPT},
                 {"role": "user", "content": cap_user_message(scene.instruction, names)}]
 
-    def perception(self) -> dict[str, Any]:
-        """The PRIVILEGED perception primitives over the episode's object states."""
-        log = ActionLog(self.objects, self.tcp)
+    def perception(self, log: ActionLog) -> dict[str, Any]:
+        """The PRIVILEGED perception primitives over the episode's object states; ``get_ee_pos`` follows the
+        program's own moves in ``log`` (its actions are executed afterwards, in order)."""
 
         def get_obj_names() -> list[str]:
             return sorted(self.objects)
@@ -145,7 +145,7 @@ class CaPPlanner(ProgramPlanner):
             return round(log.obj(name).yaw_deg, 2)
 
         def get_ee_pos() -> list[float]:
-            return [round(float(v), 4) for v in self.tcp]
+            return [round(float(v), 4) for v in log.tcp]
 
         return {"get_obj_names": get_obj_names, "get_obj_pos": get_obj_pos, "get_obj_bbox": get_obj_bbox,
                 "get_obj_yaw": get_obj_yaw, "get_ee_pos": get_ee_pos}
@@ -162,9 +162,7 @@ class CaPPlanner(ProgramPlanner):
         program = extract_program(content)
         self.programs.append(program)
         log = ActionLog(self.objects, self.tcp)
-        prims = {**self.perception(), **log.primitives()}
-        # get_ee_pos follows the program's own moves (its actions are executed afterwards, in order).
-        prims["get_ee_pos"] = lambda: [round(float(v), 4) for v in log.tcp]
+        prims = {**self.perception(log), **log.primitives()}
         result = run_program(program, prims, limits=self.limits)
         self.printed = list(result.printed)
         if not log.lines:

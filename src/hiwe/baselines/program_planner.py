@@ -35,6 +35,18 @@ def extract_program(content: str) -> str:
     return program
 
 
+def require_language_model(method: str, planner_cls: type, name: str) -> None:
+    """Refuse a planner backend that is no language model for the program baseline ``method`` (the agent's and
+    the evaluation preset's check, before anything runs).
+
+    Raises:
+        ConfigError: ``planner_cls`` is not an :class:`~hiwe.planning.llm.LLMPlanner`.
+    """
+    if not issubclass(planner_cls, LLMPlanner):
+        raise ConfigError(f"the {method} baseline writes programs with a language model: choose --planner.backend "
+                          f"openai or hf (and its options); planner {name!r} writes no programs")
+
+
 class ProgramPlanner(LLMPlanner):
     """An LLM planner backend (``inner``) asked for programs; subclasses define the prompt and the primitives.
 
@@ -52,10 +64,7 @@ class ProgramPlanner(LLMPlanner):
     method: str = ""
 
     def __init__(self, inner: object, limits: InterpreterLimits | None = None) -> None:
-        if not isinstance(inner, LLMPlanner):
-            raise ConfigError(f"the {self.method} baseline writes programs with a language model: choose "
-                              f"--planner.backend openai or hf (and its options); planner "
-                              f"{getattr(inner, 'name', inner)!r} writes no programs")
+        require_language_model(self.method, type(inner), getattr(inner, "name", repr(inner)))
         if inner.response_format != "text" or inner.ablation != "none":
             raise ConfigError(f"the {self.method} baseline asks for a program as text: use "
                               f"--planner.{inner.name}.response_format text and ablation none")

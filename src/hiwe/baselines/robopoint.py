@@ -47,14 +47,13 @@ def pointed_state(obj: SceneObject) -> ObjectState:
 
 class _PointedActions(ActionLog):
     """ActionLog whose top-down grasp closes across the pointed points' narrowest side (the yaw of the box of
-    :func:`pointed_state` is unknown)."""
+    :func:`pointed_state` is unknown; its corners are the points)."""
 
     def __init__(self, scene: SceneDescription, objects: list[SceneObject]) -> None:
         super().__init__({o.name: pointed_state(o) for o in objects}, scene.tcp_position, scene.workspace)
-        self._points = {o.name: np.asarray(o.points, dtype=float) for o in objects}
 
     def grasp_yaw(self, o: ObjectState) -> float:
-        return top_down_yaw(self._points[o.name])[0]
+        return top_down_yaw(o.corners)[0]
 
 
 class PrimitivePlanner(Planner):

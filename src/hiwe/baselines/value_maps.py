@@ -97,15 +97,14 @@ class MapPlanner:
         shape = np.array(self.grid.shape)
         steps = [d for d in itertools.product((-1, 0, 1), repeat=3) if d != (0, 0, 0)]
 
+        lo, hi = goal_idx.min(axis=0), goal_idx.max(axis=0)
+        wide = len(goal_idx) > 64  # a wide goal: the distance to its bounding box keeps h admissible and cheap
+
         def h(v: tuple[int, ...]) -> float:
-            return float(np.min(np.linalg.norm(goal_idx - np.array(v), axis=1)))
-
-        if len(goal_idx) > 64:  # a wide goal: the distance to its bounding box keeps h admissible and cheap
-            lo, hi = goal_idx.min(axis=0), goal_idx.max(axis=0)
-
-            def h(v: tuple[int, ...]) -> float:  # noqa: F811
-                a = np.array(v)
+            a = np.array(v)
+            if wide:
                 return float(np.linalg.norm(np.maximum(0, np.maximum(lo - a, a - hi))))
+            return float(np.min(np.linalg.norm(goal_idx - a, axis=1)))
 
         best = {start: 0.0}
         came: dict[tuple[int, ...], tuple[int, ...]] = {}

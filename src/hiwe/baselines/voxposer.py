@@ -44,7 +44,7 @@ import numpy as np
 
 from hiwe.baselines.cap import ProgramAgent, scene_of
 from hiwe.baselines.interpreter import InterpreterLimits, run_program
-from hiwe.baselines.objects import ObjectState, points_state
+from hiwe.baselines.objects import NOT_OBJECTS, ObjectState, points_state
 from hiwe.baselines.program_planner import ProgramPlanner, extract_program
 from hiwe.baselines.value_maps import (  # noqa: F401 - the map planner's names, re-exported
     AVOIDANCE_BLUR,
@@ -76,7 +76,7 @@ def segmented_clouds(world, cameras: tuple[str, ...] = CAMERAS) -> dict[str, np.
     points, labels = np.concatenate(pts), np.concatenate(ids)
     out = {}
     for name, eid in world.entity_ids.items():
-        if name in ("table", "robot"):
+        if name in NOT_OBJECTS:
             continue
         mine = points[labels == eid]
         if len(mine):

@@ -37,15 +37,14 @@ class PresetsConfig:
 
 def cmd_presets(cfg: PresetsConfig) -> int:
     """``hiwe presets``: each preset, its tasks and its rows."""
-    from hiwe.eval.presets import PRESETS
+    from hiwe.eval.presets import METHOD_LABELS, PRESETS
 
     for name in PRESETS.names():
         preset = PRESETS.get(name)
         print(f"{name}: {preset.description}")
         print(f"    tasks: {', '.join(preset.tasks) if preset.tasks else 'all registered'}")
         for label, ov in preset.rows():
-            method = {"cap": "CaP", "voxposer": "VoxPoser", "robopoint": "RoboPoint-style"}.get(
-                ov.get("policy"), "HiWE")
+            method = METHOD_LABELS[ov.get("policy", "hiwe")]
             shown = label or f"{method}: the run's options (labelled by its inputs)"
             print(f"    - {shown}" + (f"  ({', '.join(f'{k}={v}' for k, v in ov.items())})" if ov else ""))
     return 0

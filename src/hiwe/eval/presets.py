@@ -154,6 +154,11 @@ _SCRIPTED_PLANNERS = {"rules": "rules planner (scripted)"}
 _WORLDS = {"simulator": "simulator world (PRIVILEGED)", "sensor": "sensor-only world"}
 
 
+#: How tables and ``hiwe presets`` name each method.
+METHOD_LABELS = {"hiwe": "HiWE", "bc": "BC keyframe policy", "cap": "CaP", "voxposer": "VoxPoser",
+                 "robopoint": "RoboPoint-style"}
+#: The methods whose language model writes programs (they need an LLM planner backend).
+PROGRAM_METHODS = ("cap", "voxposer")
 #: The option groups each method reads; a row's label lists the differences from the defaults in these only.
 _USED = {"hiwe": ("pointer.", "planner.", "hgm.", "motion.", "world.", "sensors."),
          "cap": ("planner.", "program.", "motion."), "voxposer": ("planner.", "program.", "motion."),
@@ -183,14 +188,11 @@ def _diff_label(agent: AgentConfig) -> str:
     p, b = agent.pointer.backend, agent.planner.backend
     pointer, planner = _PRIVILEGED_POINTERS.get(p, f"{p} pointer"), _SCRIPTED_PLANNERS.get(b, f"{b} planner")
     world = _WORLDS[agent.world.backend]
-    if agent.policy == "cap":
-        head = f"CaP: {planner} writing programs over simulator object states (PRIVILEGED)"
-    elif agent.policy == "voxposer":
-        head = f"VoxPoser: {planner} composing value maps over simulator segmentation (PRIVILEGED)"
-    elif agent.policy == "robopoint":
-        head = f"RoboPoint-style: {pointer} + fixed primitive + {world}"
-    else:
-        head = f"HiWE: {pointer} + {planner} + {world}"
+    inputs = {"cap": f"{planner} writing programs over simulator object states (PRIVILEGED)",
+              "voxposer": f"{planner} composing value maps over simulator segmentation (PRIVILEGED)",
+              "robopoint": f"{pointer} + fixed primitive + {world}"}.get(agent.policy,
+                                                                         f"{pointer} + {planner} + {world}")
+    head = f"{METHOD_LABELS[agent.policy]}: {inputs}"
     return head + (f" [{', '.join(diffs)}]" if diffs else "")
 
 
@@ -228,18 +230,17 @@ def resolve_variants(cfg: EvalConfig) -> list[Variant]:
 
 
 def _check_backends(v: Variant) -> None:
+    from hiwe.baselines.program_planner import require_language_model
     from hiwe.perception import POINTERS
     from hiwe.planning.base import planner_class
-    from hiwe.planning.llm import LLMPlanner
 
     try:
         POINTERS.get(v.agent.pointer.backend)
         cls = planner_class(v.agent.planner.backend)
+        if v.agent.policy in PROGRAM_METHODS:
+            require_language_model(v.agent.policy, cls, v.agent.planner.backend)
     except ConfigError as e:
         raise ConfigError(f"variant {v.name!r}: {e}") from None
-    if v.agent.policy in ("cap", "voxposer") and not issubclass(cls, LLMPlanner):
-        raise ConfigError(f"variant {v.name!r}: the {v.agent.policy} baseline writes programs with a language model; "
-                          f"choose --planner.backend openai or hf (planner {v.agent.planner.backend!r} writes none)")
 
 
 def resolve_tasks(cfg: EvalConfig) -> list[str]:
