@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import sys
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,6 +26,25 @@ from hiwe.real.safety import SafetyLimits
 
 #: Joints (radians) of the dry run's virtual arm at the start: the TCP about (0.33, 0, 0.34) m.
 READY = (0.0, 1.0, -1.0, 0.0, 0.5, 0.0)
+
+
+@contextmanager
+def _arm(dry_run: bool, start_joints, safety: SafetyLimits, can: str, commands: Path | None = None):
+    """The connected arm: a virtual one (:class:`~hiwe.real.dryrun.DryRunSDK`; its command stream written to
+    ``commands`` on exit, when given) or the real one on ``can`` (disconnected on exit)."""
+    from hiwe.real.dryrun import DryRunSDK
+    from hiwe.real.piper import PiperArm
+
+    sdk = DryRunSDK(list(start_joints)) if dry_run else None
+    arm = PiperArm(sdk, safety) if sdk is not None else PiperArm.open(can, limits=safety)
+    arm.connect()
+    try:
+        yield arm
+    finally:
+        if sdk is None:
+            arm.disconnect()
+        elif commands is not None:
+            sdk.write(commands)
 
 
 @dataclass(frozen=True)
@@ -50,9 +70,7 @@ class RealExecuteConfig:
 def cmd_real_execute(cfg: RealExecuteConfig) -> int:
     """``hiwe real execute``: 0 when the plan ran, 2 when it was refused (nothing sent) or bad."""
     from hiwe.planning.protocol import parse_plan
-    from hiwe.real.dryrun import DryRunSDK
     from hiwe.real.execute import execute_plan
-    from hiwe.real.piper import PiperArm
     from hiwe.types import Workspace
 
     if not cfg.plan or not Path(cfg.plan).is_file():
@@ -61,10 +79,7 @@ def cmd_real_execute(cfg: RealExecuteConfig) -> int:
     plan = parse_plan(Path(cfg.plan).read_text(), box)
     out = Path(cfg.output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    sdk = DryRunSDK(list(cfg.start_joints)) if cfg.dry_run else None
-    arm = PiperArm(sdk, cfg.safety) if sdk is not None else PiperArm.open(cfg.can, limits=cfg.safety)
-    arm.connect()
-    try:
+    with _arm(cfg.dry_run, cfg.start_joints, cfg.safety, cfg.can, out / "commands.jsonl") as arm:
         if not cfg.dry_run and cfg.confirm:
             print(plan.raw_text)
             print(f"safety box {list(cfg.safety.box_low)} .. {list(cfg.safety.box_high)} m; "
@@ -72,14 +87,7 @@ def cmd_real_execute(cfg: RealExecuteConfig) -> int:
             if sys.stdin.readline().strip().lower() != "y":
                 print("not moved")
                 return 1
-        try:
-            records = execute_plan(arm, plan, cfg.motion)
-        finally:
-            if sdk is not None:
-                sdk.write(out / "commands.jsonl")
-    finally:
-        if not cfg.dry_run:
-            arm.disconnect()
+        records = execute_plan(arm, plan, cfg.motion)
     (out / "execute.json").write_text(json.dumps({"plan": cfg.plan, "dry_run": cfg.dry_run, "steps": records},
                                                  indent=1))
     sent = sum(r.get("points", 0) for r in records)
@@ -148,19 +156,21 @@ class RealRunConfig:
     motion: RealMotionConfig = field(default_factory=RealMotionConfig)
 
 
-def _camera(cfg: RealRunConfig):
+def _camera(camera: str, serial: str = "", cell: str = "", need_pose: bool = False):
+    """The started camera ``--camera`` names; a RealSense's pose from the ``cell`` file (required when
+    ``need_pose``: the real arm acts on what it sees)."""
     from hiwe.real.calibration import read_cell
     from hiwe.real.camera import RealSenseCamera, ReplayCamera
 
-    if cfg.camera.startswith("replay:"):
-        cam = ReplayCamera(cfg.camera[len("replay:"):])
-    elif cfg.camera == "realsense":
-        pose = read_cell(cfg.cell)["T_base_camera"] if cfg.cell else None
-        if pose is None and not cfg.dry_run:
+    if camera.startswith("replay:"):
+        cam = ReplayCamera(camera[len("replay:"):])
+    elif camera == "realsense":
+        pose = read_cell(cell)["T_base_camera"] if cell else None
+        if pose is None and need_pose:
             raise ConfigError("--cell: the real arm needs the camera's calibrated pose (the cell file)")
-        cam = RealSenseCamera(serial=cfg.serial or None, T_world_camera=pose)
+        cam = RealSenseCamera(serial=serial or None, T_world_camera=pose)
     else:
-        raise ConfigError(f"--camera must be realsense or replay:DIR, got {cfg.camera!r}")
+        raise ConfigError(f"--camera must be realsense or replay:DIR, got {camera!r}")
     cam.start()
     return cam
 
@@ -169,9 +179,7 @@ def cmd_real_run(cfg: RealRunConfig) -> int:
     """``hiwe real run``: 0 when every stage ran, 1 when a stage failed (recorded in real_episode.json)."""
     from hiwe.perception.config import make_pointer
     from hiwe.planning.base import make_planner_from_config
-    from hiwe.real.dryrun import DryRunSDK
     from hiwe.real.episode import run_real_episode
-    from hiwe.real.piper import PiperArm
 
     if not cfg.instruction.strip():
         raise ConfigError("--instruction: say what to do")
@@ -180,18 +188,12 @@ def cmd_real_run(cfg: RealRunConfig) -> int:
                           "qwen or openai")
     pointer, planner = make_pointer(cfg.pointer), make_planner_from_config(cfg.planner)
     out = Path(cfg.output_dir)
-    cam = _camera(cfg)
-    sdk = DryRunSDK(list(cfg.start_joints)) if cfg.dry_run else None
-    arm = PiperArm(sdk, cfg.safety) if sdk is not None else PiperArm.open(cfg.can, limits=cfg.safety)
-    arm.connect()
+    cam = _camera(cfg.camera, cfg.serial, cfg.cell, need_pose=not cfg.dry_run)
     try:
-        ep = run_real_episode(cam, arm, pointer, planner, cfg.instruction, motion=cfg.motion, out_dir=out)
+        with _arm(cfg.dry_run, cfg.start_joints, cfg.safety, cfg.can, out / "commands.jsonl") as arm:
+            ep = run_real_episode(cam, arm, pointer, planner, cfg.instruction, motion=cfg.motion, out_dir=out)
     finally:
         cam.stop()
-        if sdk is not None:
-            sdk.write(out / "commands.jsonl")
-        else:
-            arm.disconnect()
     print(f"pointer: {ep.pointer_answer}")
     print(ep.plan_text)
     if ep.failure is not None:
@@ -233,8 +235,6 @@ def cmd_real_calibrate(cfg: RealCalibrateConfig) -> int:
 
     from hiwe.real.calibrate import capture_and_solve
     from hiwe.real.calibration import CharucoSpec
-    from hiwe.real.dryrun import DryRunSDK
-    from hiwe.real.piper import PiperArm
 
     if not cfg.poses or not Path(cfg.poses).is_file():
         raise ConfigError(f"--poses: no poses file {cfg.poses!r}")
@@ -242,19 +242,14 @@ def cmd_real_calibrate(cfg: RealCalibrateConfig) -> int:
         poses = [np.asarray(q, dtype=float).reshape(6) for q in json.loads(Path(cfg.poses).read_text())]
     except (ValueError, TypeError) as e:
         raise ConfigError(f"--poses: {cfg.poses} must be a JSON list of 6-joint lists ({e})") from None
-    run = RealRunConfig(camera=cfg.camera, serial=cfg.serial, dry_run=True)  # the camera alone: no pose needed yet
-    cam = _camera(run)
-    sdk = DryRunSDK(list(cfg.start_joints)) if cfg.dry_run else None
-    arm = PiperArm(sdk, cfg.safety) if sdk is not None else PiperArm.open(cfg.can, limits=cfg.safety)
-    arm.connect()
     spec = CharucoSpec(cfg.squares_x, cfg.squares_y, cfg.square_m, cfg.marker_m, cfg.dictionary)
+    cam = _camera(cfg.camera, cfg.serial)  # its pose is what is being solved
     try:
-        result, report = capture_and_solve(arm, cam, poses, spec=spec, settle_s=cfg.settle_s if not cfg.dry_run
-                                           else 0.0, cell=cfg.cell)
+        with _arm(cfg.dry_run, cfg.start_joints, cfg.safety, cfg.can) as arm:
+            result, report = capture_and_solve(arm, cam, poses, spec=spec,
+                                               settle_s=0.0 if cfg.dry_run else cfg.settle_s, cell=cfg.cell)
     finally:
         cam.stop()
-        if sdk is None:
-            arm.disconnect()
     print(f"{report['views']} of {report['poses']} poses used; residual {report['residual_mm']:.2f} mm, "
           f"{report['residual_deg']:.3f} deg; camera at {np.round(result.T_base_camera[:3, 3], 4).tolist()} m; "
           f"cell file: {cfg.cell}")

@@ -15,14 +15,8 @@ import numpy as np
 
 from hiwe.errors import CalibrationError
 from hiwe.real.calibration import CharucoSpec, HandEyeResult, board_view, solve_eye_to_hand, write_cell
+from hiwe.real.execute import joint_path
 from hiwe.real.piper import PiperArm
-
-
-def joint_path(q0: np.ndarray, q1: np.ndarray, step_rad: float) -> np.ndarray:
-    """(N, 6) joints from ``q0`` (excluded) to ``q1`` (included), no joint moving more than ``step_rad`` per point."""
-    q0, q1 = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
-    n = max(1, int(np.ceil(np.max(np.abs(q1 - q0)) / step_rad)))
-    return q0 + (q1 - q0) * (np.arange(1, n + 1)[:, None] / n)
 
 
 def capture_and_solve(arm: PiperArm, camera: Any, poses: list[np.ndarray], *, spec: CharucoSpec | None = None,
@@ -41,8 +35,7 @@ def capture_and_solve(arm: PiperArm, camera: Any, poses: list[np.ndarray], *, sp
     dt = step_rad / (0.5 * arm.guard.limits.max_joint_speed_rad_s)
     grippers, views, skipped, K, name = [], [], [], None, ""
     for i, q in enumerate(poses):
-        start = arm.joints() if arm.target is None else arm.target
-        arm.follow(joint_path(start, q, step_rad), dt)
+        arm.follow(joint_path(arm.start_joints(), q, step_rad), dt)
         arm.sleep(settle_s)
         frame = camera.read()
         K, name = frame.K, frame.name

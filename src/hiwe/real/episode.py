@@ -72,10 +72,9 @@ def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, ins
 
     try:
         frame = camera.read()
-        q = arm.joints()
-        obs = Observation(cameras={frame.name: frame}, instruction=instruction,
-                          gripper_open=arm.gripper_width() > 0.01, tcp_position=arm.kin.fk(q)[:3, 3],
-                          joint_positions=q, finger_width=arm.gripper_width())
+        q, width = arm.joints(), arm.gripper_width()
+        obs = Observation(cameras={frame.name: frame}, instruction=instruction, gripper_open=width > 0.01,
+                          tcp_position=arm.kin.fk(q)[:3, 3], joint_positions=q, finger_width=width)
         lap("observe")
         pointed = pointer.point(frame, instruction)
         ep.pointer_answer = pointed.raw_text

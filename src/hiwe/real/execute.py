@@ -67,22 +67,26 @@ def tcp_target(wp: Waypoint, current: np.ndarray, cfg: RealMotionConfig) -> np.n
     return T
 
 
-def _densify(path: list[np.ndarray], step: float) -> list[np.ndarray]:
-    out = [path[0]]
-    for q in path[1:]:
-        a = out[-1]
-        n = max(1, int(np.ceil(np.max(np.abs(q - a)) / step)))
-        out.extend([a + (q - a) * k / n for k in range(1, n + 1)])
-    return out
+def joint_path(q0: np.ndarray, q1: np.ndarray, step_rad: float) -> np.ndarray:
+    """(N, 6) joints from ``q0`` (excluded) to ``q1`` (included), no joint moving more than ``step_rad`` per point."""
+    q0, q1 = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
+    n = max(1, int(np.ceil(np.max(np.abs(q1 - q0)) / step_rad)))
+    return q0 + (q1 - q0) * (np.arange(1, n + 1)[:, None] / n)
+
+
+def _densify(qs: list[np.ndarray], step_rad: float) -> np.ndarray:
+    """(N, 6) joints through ``qs[1:]`` from ``qs[0]`` (excluded), in steps of at most ``step_rad``."""
+    return np.concatenate([joint_path(a, b, step_rad) for a, b in zip(qs[:-1], qs[1:])])
 
 
 #: A half turn about the TCP's approach axis: the same grasp for a symmetric parallel gripper.
 _FLIP = np.diag([-1.0, -1.0, 1.0])
 
 
-def _reachable(kin, goal: np.ndarray, q: np.ndarray, flip: bool) -> np.ndarray:
+def _reachable(kin, goal: np.ndarray, q: np.ndarray, flip: bool) -> tuple[np.ndarray, np.ndarray]:
     """``goal``, or its half turn about the approach axis (a parallel gripper's fingers are interchangeable) when
-    only that one is within the joint limits; of two reachable ones, the one nearer the joints ``q``.
+    only that one is within the joint limits; of two reachable ones, the one nearer the joints ``q``. Returns the
+    pose and its IK solution from ``q``.
 
     Raises:
         IKError: neither is reachable.
@@ -97,12 +101,15 @@ def _reachable(kin, goal: np.ndarray, q: np.ndarray, flip: bool) -> np.ndarray:
     found, last = [], None
     for T in options:
         try:
-            found.append((float(np.max(np.abs(kin.ik(T, q) - q))), T))
+            qT = kin.ik(T, q)
         except IKError as e:
             last = e
+            continue
+        found.append((float(np.max(np.abs(qT - q))), T, qT))
     if not found:
         raise last  # type: ignore[misc]
-    return min(found, key=lambda f: f[0])[1]
+    _, T, qT = min(found, key=lambda f: f[0])
+    return T, qT
 
 
 def plan_joint_paths(arm: PiperArm, plan: Plan, cfg: RealMotionConfig, q0: np.ndarray) -> list:
@@ -119,7 +126,7 @@ def plan_joint_paths(arm: PiperArm, plan: Plan, cfg: RealMotionConfig, q0: np.nd
             out.append(step)
             continue
         start, goal = kin.fk(q), tcp_target(step, kin.fk(q), cfg)
-        goal = _reachable(kin, goal, q, flip=step.approach is not None)
+        goal, q_goal = _reachable(kin, goal, q, flip=step.approach is not None)
         if step.linear:
             n = max(1, int(np.ceil(np.linalg.norm(goal[:3, 3] - start[:3, 3]) / cfg.linear_step_m)))
             qs = [q]
@@ -128,8 +135,8 @@ def plan_joint_paths(arm: PiperArm, plan: Plan, cfg: RealMotionConfig, q0: np.nd
                 T[:3, 3] = start[:3, 3] + (goal[:3, 3] - start[:3, 3]) * k / n
                 qs.append(kin.ik(T, qs[-1]))
         else:
-            qs = [q, kin.ik(goal, q)]
-        path = np.array(_densify(qs, cfg.step_rad)[1:])
+            qs = [q, q_goal]
+        path = _densify(qs, cfg.step_rad)
         out.append(path)
         q = path[-1]
     return out
@@ -143,11 +150,10 @@ def execute_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None)
         IKError: a waypoint is unreachable (nothing is sent).
     """
     cfg = cfg or RealMotionConfig()
-    q0 = arm.joints() if arm.target is None else arm.target
-    steps = plan_joint_paths(arm, plan, cfg, q0)
     lim = arm.guard.limits
     if cfg.step_rad > lim.max_joint_step_rad:
         raise SafetyError(f"motion step {cfg.step_rad} rad is over the safety step limit {lim.max_joint_step_rad}")
+    steps = plan_joint_paths(arm, plan, cfg, arm.start_joints())
     paths = [s for s in steps if not isinstance(s, GripperCommand)]
     if paths:
         arm.check_path(np.concatenate(paths))

@@ -102,6 +102,10 @@ class PiperArm:
         """Measured gripper stroke, metres."""
         return float(um_to_m(self.sdk.GetArmGripperMsgs().gripper_state.grippers_angle)[0])
 
+    def start_joints(self) -> np.ndarray:
+        """(6,) radians the next command starts from: the last target sent, else the measured joints."""
+        return self.joints() if self.target is None else self.target
+
     def tcp_pose(self) -> np.ndarray:
         """(4, 4) TCP pose in the base frame from the measured joints (the model's forward kinematics)."""
         return self.kin.fk(self.joints())
@@ -142,7 +146,7 @@ class PiperArm:
         """
         probe = SafetyGuard(self.guard.limits, self.kin, clock=lambda: 0.0)
         probe.stopped = self.guard.stopped
-        start = self.joints() if self.target is None else self.target
+        start = self.start_joints()
         for i, q in enumerate(np.atleast_2d(np.asarray(path, dtype=float))):
             try:
                 probe.check_joints(q, start)
