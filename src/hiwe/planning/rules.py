@@ -109,6 +109,9 @@ RULE_SKILLS.add("mustard", "hiwe.planning.skills.mustard:SORT_MUSTARD")
 RULE_SKILLS.add("cup", "hiwe.planning.skills.cup:PICKUP_CUP")
 RULE_SKILLS.add("bin_place", "hiwe.planning.skills.bin_place:BIN_PLACE")
 RULE_SKILLS.add("stack", "hiwe.planning.skills.stack:STACK")
+RULE_SKILLS.add("cell_put", "hiwe.planning.skills.cell:PUT_NAMED")
+RULE_SKILLS.add("cell_drawer", "hiwe.planning.skills.cell:OPEN_DRAWER")
+RULE_SKILLS.add("cell_sort", "hiwe.planning.skills.cell:SORT")
 
 
 @register_planner("rules")

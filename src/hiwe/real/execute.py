@@ -13,8 +13,8 @@ Orientation: a waypoint's ``approach`` and ``yaw_deg`` give the TCP rotation of
 :func:`hiwe.geometry.rotations.gripper_rotation` (columns: finger-closing axis, y, approach); the Piper's TCP frame
 is taken to close its fingers along its x axis and to approach along z (check this on your arm before the first
 motion; ``closing_axis`` in :class:`RealMotionConfig` swaps it to y). A grasp yaw and the same yaw turned by 180
-degrees are the same grasp for a parallel gripper: the one within the joint limits (or nearer the current joints)
-is used.
+degrees are the same grasp for a parallel gripper: the one nearer the current joints whose following waypoints (up to
+the next orientation) are all within the joint limits is used.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hiwe.errors import ConfigError, SafetyError
+from hiwe.errors import ConfigError, IKError, SafetyError
 from hiwe.geometry.rotations import gripper_rotation
 from hiwe.real.piper import PiperArm
 from hiwe.types import GripperCommand, Plan, Waypoint
@@ -45,14 +45,18 @@ class RealMotionConfig:
     """the stroke an ``close`` command closes to (the effort limits the squeeze), metres"""
     effort: float = 1.0
     """gripper effort of a ``close``, N*m"""
+    gripper_s: float = 1.0
+    """wait after each gripper command before the next motion, seconds (the fingers take time to close on an
+    object; without it the arm lifts away before it holds)"""
     closing_axis: str = "x"
     """the TCP frame's axis the fingers close along: x or y"""
 
     def __post_init__(self) -> None:
         if self.closing_axis not in ("x", "y"):
             raise ConfigError(f"closing_axis must be 'x' or 'y', got {self.closing_axis!r}")
-        if not (0 < self.speed_fraction <= 1 and self.step_rad > 0 and self.linear_step_m > 0):
-            raise ConfigError("step_rad and linear_step_m must be > 0 and speed_fraction in (0, 1]")
+        if not (0 < self.speed_fraction <= 1 and self.step_rad > 0 and self.linear_step_m > 0
+                and self.gripper_s >= 0):
+            raise ConfigError("step_rad and linear_step_m must be > 0, gripper_s >= 0 and speed_fraction in (0, 1]")
 
 
 def tcp_target(wp: Waypoint, current: np.ndarray, cfg: RealMotionConfig) -> np.ndarray:
@@ -83,63 +87,93 @@ def _densify(qs: list[np.ndarray], step_rad: float) -> np.ndarray:
 _FLIP = np.diag([-1.0, -1.0, 1.0])
 
 
-def _reachable(kin, goal: np.ndarray, q: np.ndarray, flip: bool) -> tuple[np.ndarray, np.ndarray]:
-    """``goal``, or its half turn about the approach axis (a parallel gripper's fingers are interchangeable) when
-    only that one is within the joint limits; of two reachable ones, the one nearer the joints ``q``. Returns the
-    pose and its IK solution from ``q``.
+def _segment_paths(kin, segment: list, q: np.ndarray, R: np.ndarray | None, cfg: RealMotionConfig) -> list:
+    """Joint paths (or gripper commands) of ``segment`` from joints ``q``: its waypoints that set an orientation
+    are given ``R`` (None: their own), the others keep the current one.
 
     Raises:
-        IKError: neither is reachable.
-    """
-    from hiwe.errors import IKError
-
-    options = [goal]
-    if flip:
-        twin = goal.copy()
-        twin[:3, :3] = goal[:3, :3] @ _FLIP
-        options.append(twin)
-    found, last = [], None
-    for T in options:
-        try:
-            qT = kin.ik(T, q)
-        except IKError as e:
-            last = e
-            continue
-        found.append((float(np.max(np.abs(qT - q))), T, qT))
-    if not found:
-        raise last  # type: ignore[misc]
-    _, T, qT = min(found, key=lambda f: f[0])
-    return T, qT
-
-
-def plan_joint_paths(arm: PiperArm, plan: Plan, cfg: RealMotionConfig, q0: np.ndarray) -> list:
-    """Each step of ``plan`` as a joint path (N, 6) radians or a gripper command, from joints ``q0``.
-
-    Raises:
-        SafetyError: a waypoint outside the box (before any IK).
         IKError: a waypoint the arm cannot reach.
     """
-    arm.guard.check_points([np.asarray(w.position, dtype=float) for w in plan.waypoints])
-    kin, q, out = arm.kin, np.asarray(q0, dtype=float), []
-    for step in plan.steps:
+    out, q = [], np.asarray(q, dtype=float)
+    for step in segment:
         if isinstance(step, GripperCommand):
             out.append(step)
             continue
-        start, goal = kin.fk(q), tcp_target(step, kin.fk(q), cfg)
-        goal, q_goal = _reachable(kin, goal, q, flip=step.approach is not None)
+        start = kin.fk(q)
+        goal = tcp_target(step, start, cfg)
+        if R is not None and step.approach is not None:
+            goal[:3, :3] = R
+        q_goal = kin.ik(goal, q)
         if step.linear:
             n = max(1, int(np.ceil(np.linalg.norm(goal[:3, 3] - start[:3, 3]) / cfg.linear_step_m)))
             qs = [q]
             for k in range(1, n + 1):
                 T = goal.copy()
                 T[:3, 3] = start[:3, 3] + (goal[:3, 3] - start[:3, 3]) * k / n
-                qs.append(kin.ik(T, qs[-1]))
+                qs.append(kin.ik(T, qs[-1], restarts=False))  # a straight line: no jump to another branch
         else:
             qs = [q, q_goal]
         path = _densify(qs, cfg.step_rad)
         out.append(path)
         q = path[-1]
     return out
+
+
+def _same_orientation(a: Waypoint, b: Waypoint) -> bool:
+    """True when both waypoints set the same TCP orientation (approach and yaw)."""
+    return (b.approach is not None and a.approach is not None
+            and np.allclose(np.asarray(a.approach, dtype=float), np.asarray(b.approach, dtype=float), atol=1e-9)
+            and abs(float(a.yaw_deg or 0.0) - float(b.yaw_deg or 0.0)) < 1e-9)
+
+
+def plan_joint_paths(arm: PiperArm, plan: Plan, cfg: RealMotionConfig, q0: np.ndarray) -> list:
+    """Each step of ``plan`` as a joint path (N, 6) radians or a gripper command, from joints ``q0``.
+
+    A waypoint that sets the orientation (``approach``) starts a segment that runs to the next one setting another
+    orientation (a pre-grasp and its grasp share one); of its yaw and
+    the same yaw turned by 180 degrees (the same grasp for a parallel gripper), the one nearer the current joints
+    whose whole segment is reachable is used (a grasp whose carry would drive the wrist past its limit is not).
+
+    Raises:
+        SafetyError: a waypoint outside the box (before any IK).
+        IKError: a waypoint the arm cannot reach.
+    """
+    arm.guard.check_points([np.asarray(w.position, dtype=float) for w in plan.waypoints])
+    kin, q, out, steps = arm.kin, np.asarray(q0, dtype=float), [], list(plan.steps)
+    i = 0
+    while i < len(steps):
+        head, j = steps[i], i + 1
+        while j < len(steps) and (isinstance(steps[j], GripperCommand) or steps[j].approach is None
+                                  or (isinstance(head, Waypoint) and _same_orientation(head, steps[j]))):
+            j += 1
+        options: list[np.ndarray | None] = [None]
+        if isinstance(head, Waypoint) and head.approach is not None:
+            R = tcp_target(head, kin.fk(q), cfg)[:3, :3]
+            options = sorted([R, R @ _FLIP], key=lambda Rk: _distance(kin, head, Rk, q))
+        last: IKError | None = None
+        for R in options:
+            try:
+                seg = _segment_paths(kin, steps[i:j], q, R, cfg)
+                break
+            except IKError as e:
+                last = e
+        else:
+            raise last  # type: ignore[misc]
+        out += seg
+        paths = [p for p in seg if not isinstance(p, GripperCommand)]
+        q = paths[-1][-1] if paths else q
+        i = j
+    return out
+
+
+def _distance(kin, wp: Waypoint, R: np.ndarray, q: np.ndarray) -> float:
+    """The largest joint change from ``q`` to the waypoint ``wp`` at rotation ``R`` (inf when unreachable)."""
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, np.asarray(wp.position, dtype=float)
+    try:
+        return float(np.max(np.abs(kin.ik(T, q) - q)))
+    except IKError:
+        return float("inf")
 
 
 def execute_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None) -> list[dict]:
@@ -165,7 +199,8 @@ def execute_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None)
                 arm.set_gripper(cfg.open_width_m, 0.0)
             else:
                 arm.set_gripper(cfg.close_width_m, cfg.effort)
-            records.append({"kind": s.value})
+            arm.sleep(cfg.gripper_s)
+            records.append({"kind": s.value, "seconds": cfg.gripper_s})
         else:
             arm.follow(s, dt)
             records.append({"kind": "move", "points": int(len(s)), "seconds": round(len(s) * dt, 3)})

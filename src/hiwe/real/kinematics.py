@@ -28,6 +28,9 @@ PIPER_DH = np.array([
 PIPER_JOINT_LIMITS = np.array([
     [-2.6179, 2.6179], [0.0, 3.14], [-2.967, 0.0], [-1.745, 1.745], [-1.22, 1.22], [-2.09439, 2.09439],
 ])
+#: IK restarts (radians) after a stalled descent: a ready pose over the table, the arm turned to either side.
+IK_SEEDS = (np.array([0.0, 1.0, -1.0, 0.0, 0.5, 0.0]), np.array([0.6, 1.2, -1.0, 0.0, 0.8, 0.0]),
+            np.array([-0.6, 1.2, -1.0, 0.0, 0.8, 0.0]))
 #: The gripper's stroke range, metres (the piper_sdk's default).
 PIPER_GRIPPER_RANGE = (0.0, 0.07)
 
@@ -85,15 +88,31 @@ class PiperKinematics:
         return bool(np.all(q >= lim[:, 0] + margin) and np.all(q <= lim[:, 1] - margin))
 
     def ik(self, target: np.ndarray, q0: np.ndarray, *, iters: int = 200, tol_m: float = 1e-4,
-           tol_rad: float = 1e-3, damping: float = 0.05) -> np.ndarray:
+           tol_rad: float = 1e-3, damping: float = 0.05, restarts: bool = True) -> np.ndarray:
         """Joints (6,) radians reaching the (4, 4) TCP ``target`` from the start ``q0``, within the joint limits.
 
         Damped least squares on the position and rotation error, with a numerical Jacobian; joints clipped to their
-        limits each step.
+        limits each step. When the descent from ``q0`` stalls (a joint held at its limit), it is restarted from
+        ``q0`` with the forearm and wrist rolls (joints 4 and 6) unwound, then from :data:`IK_SEEDS` (unless
+        ``restarts`` is False: a step along a straight line must stay on its branch).
 
         Raises:
-            IKError: no solution within ``tol_m`` / ``tol_rad`` after ``iters`` steps.
+            IKError: no solution within ``tol_m`` / ``tol_rad`` after ``iters`` steps from any start (the message
+                gives the residual from ``q0``).
         """
+        q0 = np.asarray(q0, dtype=float).reshape(6)
+        unwound = q0.copy()
+        unwound[[3, 5]] = 0.0
+        first: IKError | None = None
+        for start in (q0, unwound, *IK_SEEDS) if restarts else (q0,):
+            try:
+                return self._descend(target, start, iters, tol_m, tol_rad, damping)
+            except IKError as e:
+                first = first or e
+        raise first  # type: ignore[misc]
+
+    def _descend(self, target: np.ndarray, q0: np.ndarray, iters: int, tol_m: float, tol_rad: float,
+                 damping: float) -> np.ndarray:
         lim = self.limits
         q = np.clip(np.asarray(q0, dtype=float).reshape(6), lim[:, 0], lim[:, 1])
 

@@ -3,7 +3,7 @@
 Reads the lid (a scene object whose name holds ``lid``, e.g. ``jar lid``) and, when present, the jar. World frame =
 robot base frame, metres.
 
-Open; 0.10 m above the lid's top; down to its mid-height (half its visible height below its top, at most 1.2 cm,
+Open; ``pregrasp_height`` (0.10 m) above the lid's top; down to its mid-height (half its visible height below its top, at most 1.2 cm,
 at least 5 mm) with ``grasp=`` (HGM refines the grasp); close; lift 6.5 cm straight up (RLBench's demo). No twist:
 the lid has no thread (Manipulate-Anything's jar), and after HGM has chosen the grasp's yaw the skill could not
 say how far an absolute yaw would turn the wrist.
@@ -56,7 +56,8 @@ class OpenJarSkill:
         return [
             f"# lid top at z {top:.3f}, {width:.3f} m across; grasp {depth:.3f} m under it",
             "open",
-            move_line(np.r_[xy, top + 0.10], approach="down", yaw=yaw, note="0.10 m above the lid"),
+            move_line(np.r_[xy, top + planner.pregrasp_height], approach="down", yaw=yaw,
+                      note=f"{planner.pregrasp_height:.2f} m above the lid"),
             move_line(g, approach="down", yaw=yaw, linear=True, grasp=lid.name, note="fingers around the lid"),
             "close",
             move_line(g + np.array([0.0, 0.0, self.LIFT]), linear=True, note="lift the lid off the jar"),
