@@ -92,6 +92,8 @@ COMMANDS: dict[str, Command] = {
                         "hiwe.commands.real:RealRunConfig", "hiwe.commands.real:cmd_real_run"),
     "real calibrate": Command("eye-to-hand calibration: poses with the board on the gripper -> the cell file",
                               "hiwe.commands.real:RealCalibrateConfig", "hiwe.commands.real:cmd_real_calibrate"),
+    "real twin": Command("the four real-cell tasks on the cell's MuJoCo twin (dry runs executed and judged)",
+                         "hiwe.commands.real:RealTwinConfig", "hiwe.commands.real:cmd_real_twin"),
     "real record": Command("record RealSense frames to a directory the replay camera plays back",
                            "hiwe.commands.real:RealRecordConfig", "hiwe.commands.real:cmd_real_record"),
     "train data-scaling": Command("the data-scaling study: demonstrations -> policies -> success vs. demos (resumable)",

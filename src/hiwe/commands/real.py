@@ -20,12 +20,20 @@ from pathlib import Path
 
 from hiwe.errors import ConfigError
 from hiwe.perception.config import PointerConfig
-from hiwe.planning.config import PlannerConfig
+from hiwe.planning.config import PlannerConfig, RulesPlannerConfig
 from hiwe.real.execute import RealMotionConfig
 from hiwe.real.safety import SafetyLimits
 
 #: Joints (radians) of the dry run's virtual arm at the start: the TCP about (0.33, 0, 0.34) m.
 READY = (0.0, 1.0, -1.0, 0.0, 0.5, 0.0)
+
+
+def piper_planner() -> PlannerConfig:
+    """The planner stage's defaults on the real cell: the rules planner's heights within the Piper's top-down reach
+    (its TCP points straight down only below z ~0.11 m at 0.30 m from the base; the general defaults are the
+    Panda's): pre-grasp 0.03 m above the top, lifts to z = 0.075 m, retreats 0.02 m, pushes leaning 20 degrees."""
+    return PlannerConfig(rules=RulesPlannerConfig(pregrasp_height=0.03, lift_z=0.075, retreat_height=0.02,
+                                                  push_tilt_deg=20.0))
 
 
 @contextmanager
@@ -151,7 +159,7 @@ class RealRunConfig:
     output_dir: str = "outputs/real/run"
     """real_episode.json and (dry run) commands.jsonl"""
     pointer: PointerConfig = field(default_factory=PointerConfig)
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    planner: PlannerConfig = field(default_factory=piper_planner)
     safety: SafetyLimits = field(default_factory=SafetyLimits)
     motion: RealMotionConfig = field(default_factory=RealMotionConfig)
 
@@ -254,3 +262,61 @@ def cmd_real_calibrate(cfg: RealCalibrateConfig) -> int:
           f"{report['residual_deg']:.3f} deg; camera at {np.round(result.T_base_camera[:3, 3], 4).tolist()} m; "
           f"cell file: {cfg.cell}")
     return 0
+
+
+@dataclass(frozen=True)
+class RealTwinConfig:
+    """The paper's four real-cell tasks on the cell's MuJoCo twin: each episode is the dry run of ``hiwe real run``
+    (camera frame, pointer, planner, the arm through its safety limits) executed by the twin (a kinematic arm,
+    objects under physics) and judged by the task's check. Pointer ``oracle`` is PRIVILEGED (the twin's masks)."""
+
+    tasks: tuple[str, ...] = ("all",)
+    """move_spray_bottle, open_drawer, open_jar, sort_object, or all"""
+    groups: int = 3
+    """trial groups (the paper: three trials of ten episodes)"""
+    episodes: int = 10
+    """episodes per trial group (seed 1000 * group + episode)"""
+    cell: str = ""
+    """a cell file: the twin's camera at its calibrated pose (default: 0.58 m in front of the base, 0.55 m up)"""
+    output_dir: str = "outputs/real/twin"
+    """results.jsonl (resumed), summary.json, table.md; per episode real_episode.json, commands.jsonl, frames/"""
+    video: bool = False
+    """write each episode's episode.mp4 (the twin's camera, 10 frames per simulated second)"""
+    progress: bool = True
+    pointer: PointerConfig = field(default_factory=lambda: PointerConfig(backend="oracle"))
+    planner: PlannerConfig = field(default_factory=piper_planner)
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
+    motion: RealMotionConfig = field(default_factory=RealMotionConfig)
+
+
+def cmd_real_twin(cfg: RealTwinConfig) -> int:
+    """``hiwe real twin``: 0 when every episode ran (whatever its outcome)."""
+    from hiwe.perception.config import make_pointer
+    from hiwe.planning.base import make_planner_from_config
+    from hiwe.real.calibration import read_cell
+    from hiwe.real.twin_eval import run_twin_eval, summarize, table
+    from hiwe.real.twin_tasks import TWIN_TASKS
+
+    tasks = tuple(TWIN_TASKS) if tuple(cfg.tasks) == ("all",) else tuple(cfg.tasks)
+    unknown = [t for t in tasks if t not in TWIN_TASKS]
+    if unknown:
+        raise ConfigError(f"--tasks: unknown real-cell tasks {unknown}; known: {', '.join(TWIN_TASKS)} or all")
+    if cfg.groups < 1 or cfg.episodes < 1:
+        raise ConfigError("--groups and --episodes must be >= 1")
+    pose = read_cell(cfg.cell)["T_base_camera"] if cfg.cell else None
+    oracle = cfg.pointer.backend == "oracle"
+    results = run_twin_eval(tasks, cfg.groups, cfg.episodes, cfg.output_dir,
+                            (lambda: "oracle") if oracle else (lambda: make_pointer(cfg.pointer)),
+                            make_planner_from_config(cfg.planner), progress=cfg.progress, motion=cfg.motion,
+                            safety=cfg.safety, T_base_camera=pose, video=cfg.video)
+    results = [r for r in results if r["task"] in tasks]
+    summary = summarize(results, cfg.groups)
+    label = (f"twin: pointer {cfg.pointer.backend}{' (PRIVILEGED, twin masks)' if oracle else ''}, planner "
+             f"{cfg.planner.backend}{' (scripted)' if cfg.planner.backend == 'rules' else ''}, no obstacles, no HGM")
+    text = table(summary, label)
+    out = Path(cfg.output_dir)
+    (out / "summary.json").write_text(json.dumps({"label": label, "tasks": summary}, indent=1))
+    (out / "table.md").write_text(text + "\n")
+    print(text)
+    return 0
+

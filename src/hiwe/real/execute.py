@@ -119,6 +119,14 @@ def _segment_paths(kin, segment: list, q: np.ndarray, R: np.ndarray | None, cfg:
     return out
 
 
+def guarded_kinematics(arm: PiperArm):
+    """The arm's kinematics with its joint limits shrunk by the safety margin: IK solutions the guard accepts."""
+    import dataclasses
+
+    m, lim = arm.guard.limits.joint_margin_rad, arm.kin.limits
+    return dataclasses.replace(arm.kin, joint_limits=tuple(map(tuple, np.c_[lim[:, 0] + m, lim[:, 1] - m])))
+
+
 def _same_orientation(a: Waypoint, b: Waypoint) -> bool:
     """True when both waypoints set the same TCP orientation (approach and yaw)."""
     return (b.approach is not None and a.approach is not None
@@ -139,7 +147,8 @@ def plan_joint_paths(arm: PiperArm, plan: Plan, cfg: RealMotionConfig, q0: np.nd
         IKError: a waypoint the arm cannot reach.
     """
     arm.guard.check_points([np.asarray(w.position, dtype=float) for w in plan.waypoints])
-    kin, q, out, steps = arm.kin, np.asarray(q0, dtype=float), [], list(plan.steps)
+    kin = guarded_kinematics(arm)
+    q, out, steps = np.asarray(q0, dtype=float), [], list(plan.steps)
     i = 0
     while i < len(steps):
         head, j = steps[i], i + 1
