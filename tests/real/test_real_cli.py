@@ -42,10 +42,10 @@ def test_record_without_a_camera_is_a_clear_error(tmp_path, capsys):
     assert "could not be started" in capsys.readouterr().err
 
 
-#: Rules-planner heights within the Piper's top-down reach (it points straight down only up to about z = 0.08 m
-#: at 0.37 m from its base; the defaults are the Panda's).
-PIPER_RULES = ["--planner.rules.pregrasp_height", "0.03", "--planner.rules.lift_z", "0.075",
-               "--planner.rules.retreat_height", "0.02", "--planner.rules.push_tilt_deg", "20"]
+#: The rules planner's general (Panda) heights; ``hiwe real`` defaults to the Piper's (piper_planner), whose
+#: TCP points straight down only up to about z = 0.08 m at 0.37 m from its base.
+PANDA_RULES = ["--planner.rules.pregrasp_height", "0.10", "--planner.rules.lift_z", "0.15",
+               "--planner.rules.retreat_height", "0.10", "--planner.rules.push_tilt_deg", "45"]
 
 
 def _replayed_scene(tmp_path):
@@ -67,8 +67,7 @@ def _replayed_scene(tmp_path):
 def test_a_real_run_on_replayed_frames_produces_a_guarded_command_stream(tmp_path, capsys, instruction):
     frames = _replayed_scene(tmp_path)
     out = tmp_path / "run"
-    rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", instruction, "--output_dir", str(out),
-               *PIPER_RULES])
+    rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", instruction, "--output_dir", str(out)])
     assert rc == 0, capsys.readouterr().out
     ep = json.loads((out / "real_episode.json").read_text())
     assert ep["failure"] is None and ep["pointer_answer"].startswith("{") and "block" in ep["pointer_answer"]
@@ -88,7 +87,7 @@ def test_an_unreachable_plan_fails_before_any_motion(tmp_path):
     frames = _replayed_scene(tmp_path)
     out = tmp_path / "run"
     rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", "put the block on the target",
-               "--output_dir", str(out)])  # the rules planner's Panda heights: out of the Piper's reach
+               "--output_dir", str(out), *PANDA_RULES])  # out of the Piper's reach
     assert rc == 1
     ep = json.loads((out / "real_episode.json").read_text())
     assert ep["failure"]["stage"] == "motion" and ep["failure"]["error_type"] == "IKError"

@@ -97,17 +97,16 @@ def run_twin_episode(task_name: str, seed: int, pointer: Any, planner: Any, *,
             "wall_s": round(time.perf_counter() - t0, 3), "arm_contacts": sorted(twin.arm_contacts)}
 
 
-def _done(path: Path) -> set[tuple[str, int]]:
-    if not path.exists():
-        return set()
-    out = set()
-    for line in path.read_text().splitlines():
+def read_results(path: Path) -> list[dict]:
+    """The results in ``path`` (none when it is missing); a line cut by a kill is skipped (its episode runs again)."""
+    out = []
+    for line in path.read_text().splitlines() if path.exists() else []:
         try:
             r = json.loads(line)
-            out.add((r["task"], int(r["seed"])))
-        except (ValueError, KeyError):
-            continue  # a line cut by a kill: the episode runs again
-    return out
+            out.append(r | {"seed": int(r["seed"])} if "task" in r else None)
+        except (ValueError, KeyError, TypeError):
+            continue
+    return [r for r in out if r is not None]
 
 
 def run_twin_eval(tasks: Iterable[str], groups: int, episodes: int, output_dir: str | Path,
@@ -120,7 +119,10 @@ def run_twin_eval(tasks: Iterable[str], groups: int, episodes: int, output_dir: 
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / RESULTS_FILE
-    done = _done(path)
+    done = {(r["task"], r["seed"]) for r in read_results(path)}
+    if path.exists() and path.read_bytes()[-1:] not in (b"", b"\n"):
+        with path.open("a") as fh:
+            fh.write("\n")  # end the line a kill cut, so that the next result starts its own
     todo = [(t, g, episode_seed(g, e)) for t in tasks for g in range(groups) for e in range(episodes)
             if (t, episode_seed(g, e)) not in done]
     pointer = None
@@ -135,7 +137,7 @@ def run_twin_eval(tasks: Iterable[str], groups: int, episodes: int, output_dir: 
         r["group"] = g
         with path.open("a") as fh:
             fh.write(json.dumps(r) + "\n")
-    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+    return read_results(path)
 
 
 def summarize(results: list[dict], groups: int) -> dict[str, dict]:
@@ -173,4 +175,4 @@ def table(summary: dict[str, dict], label: str) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["PAPER_REAL", "RESULTS_FILE", "episode_seed", "run_twin_episode", "run_twin_eval", "summarize", "table"]
+__all__ = ["PAPER_REAL", "RESULTS_FILE", "episode_seed", "read_results", "run_twin_episode", "run_twin_eval", "summarize", "table"]

@@ -56,7 +56,13 @@ class PutNamedSkill:
         return found[0], found[1]
 
     def matches(self, instruction: str, scene: SceneDescription) -> bool:
-        return self._pair(instruction, scene) is not None
+        """True for a put of two named objects that no other rules skill takes (it is the most general one, so it
+        yields to every task-family skill whatever their names' order)."""
+        if self._pair(instruction, scene) is None:
+            return False
+        from hiwe.planning.rules import RULE_SKILLS
+
+        return not any(RULE_SKILLS.get(n).matches(instruction, scene) for n in RULE_SKILLS.names() if n != "cell_put")
 
     def lines(self, planner: RulesPlanner, scene: SceneDescription) -> list[str]:
         pair = self._pair(scene.instruction, scene)

@@ -1,0 +1,165 @@
+"""The real cell's MuJoCo twin: its arm is the kinematic model's, and each of the paper's four real tasks runs as a
+dry run on frames the twin rendered, replayed, with every command inside the safety limits; the twin executes the
+command stream and judges the task."""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from hiwe.cli import main
+from hiwe.commands.real import piper_planner
+from hiwe.planning.base import make_planner_from_config
+from hiwe.real.camera import FrameRecorder, ReplayCamera
+from hiwe.real.episode import run_real_episode
+from hiwe.real.kinematics import PiperKinematics
+from hiwe.real.piper import PiperArm
+from hiwe.real.safety import SafetyLimits
+from hiwe.real.twin import CellTwin, TwinOraclePointer, TwinSDK
+from hiwe.real.twin_eval import RESULTS_FILE
+from hiwe.real.twin_tasks import TWIN_TASKS, twin_task
+
+
+def test_the_twins_arm_is_the_kinematic_model():
+    twin = CellTwin()
+    kin = PiperKinematics()
+    rng = np.random.default_rng(0)
+    m, d = twin.model, twin.data
+    for _ in range(10):
+        q = rng.uniform(kin.limits[:, 0], kin.limits[:, 1])
+        d.qpos[twin.arm_qpos] = q
+        mujoco.mj_kinematics(m, d)
+        frames = kin.frames(q)
+        for i in range(6):
+            np.testing.assert_allclose(d.xpos[m.body(f"link{i + 1}").id], frames[i][:3, 3], atol=1e-8)
+            np.testing.assert_allclose(d.xmat[m.body(f"link{i + 1}").id].reshape(3, 3), frames[i][:3, :3], atol=1e-8)
+        np.testing.assert_allclose(d.site_xpos[m.site("tcp").id], frames[-1][:3, 3], atol=1e-8)
+    twin.close()
+
+
+def test_the_twin_camera_sees_each_tasks_objects_where_they_are():
+    for name in TWIN_TASKS:
+        task = twin_task(name, 0)
+        twin = CellTwin(task)
+        frame = twin.render(segmentation=True)
+        assert frame.segmentation is not None and frame.segmentation.shape == (480, 640)
+        for obj in task.relevant:
+            mask = frame.mask(obj)
+            assert mask.sum() > 200, (name, obj)
+            # the depth of the mask's pixels, lifted, lands on the object's body (within its size)
+            v, u = np.argwhere(mask)[len(np.argwhere(mask)) // 2]
+            z = frame.depth[v, u]
+            ray = np.linalg.inv(frame.K) @ np.array([u, v, 1.0]) * z
+            p = frame.T_world_camera[:3, :3] @ ray + frame.T_world_camera[:3, 3]
+            body = next(b for b, e in task.entities.items() if e == obj)
+            assert np.linalg.norm(p[:2] - twin.body_pos(body)[:2]) < 0.12, (name, obj, p)
+        twin.close()
+
+
+def _stream_within_limits(sdk: TwinSDK, limits: SafetyLimits, kin: PiperKinematics) -> int:
+    joints = [c for c in sdk.commands if c["call"] == "JointCtrl"]
+    qs = np.array([c["joints_rad"] for c in joints])
+    ts = np.array([c["t"] for c in joints])
+    lim = kin.limits
+    assert np.all(qs >= lim[:, 0] + limits.joint_margin_rad - 1e-6)
+    assert np.all(qs <= lim[:, 1] - limits.joint_margin_rad + 1e-6)
+    for q in qs:
+        p = kin.fk(q)[:3, 3]
+        assert np.all(p >= np.array(limits.box_low) - 1e-9) and np.all(p <= np.array(limits.box_high) + 1e-9)
+    steps = np.max(np.abs(np.diff(qs, axis=0)), axis=1)
+    assert np.all(steps <= limits.max_joint_step_rad + 1e-6)
+    speeds = steps / np.maximum(np.diff(ts), 1e-9)
+    assert np.all(speeds <= limits.max_joint_speed_rad_s + 1e-3)
+    return len(qs)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(TWIN_TASKS))
+def test_each_real_task_runs_on_replayed_twin_frames_inside_the_limits_and_succeeds(tmp_path, name):
+    task = twin_task(name, 0)
+    twin = CellTwin(task)
+    FrameRecorder(tmp_path / "frames").write(twin.render())
+    camera = ReplayCamera(tmp_path / "frames")
+    sdk = TwinSDK(twin)
+    limits = SafetyLimits()
+    arm = PiperArm(sdk, limits, clock=twin.clock, sleep=twin.sleep)
+    arm.connect()
+    planner = make_planner_from_config(piper_planner())
+    # PRIVILEGED (the twin's masks): this test is about the command stream, not perception
+    ep = run_real_episode(camera, arm, TwinOraclePointer(twin, task.relevant), planner, task.instruction,
+                          out_dir=tmp_path / "run")
+    assert ep.failure is None, ep.failure
+    assert _stream_within_limits(sdk, limits, arm.kin) > 20
+    strokes = [c["stroke_m"] for c in sdk.commands if c["call"] == "GripperCtrl"]
+    assert 0.07 in strokes and 0.0 in strokes[1:]
+    twin.settle(1.0)
+    ok, reason = twin.check()
+    assert ok, reason
+    saved = json.loads((tmp_path / "run" / "real_episode.json").read_text())
+    assert saved["plan_text"] == ep.plan_text and saved["failure"] is None
+    twin.close()
+
+
+def test_a_task_check_fails_when_nothing_is_done():
+    for name in TWIN_TASKS:
+        twin = CellTwin(twin_task(name, 3))
+        twin.settle(0.5)
+        ok, reason = twin.check()
+        assert not ok and reason, name
+        twin.close()
+
+
+def test_a_grasped_object_follows_the_hand_and_falls_when_released():
+    twin = CellTwin(twin_task("open_jar", 0))
+    kin = PiperKinematics()
+    from hiwe.geometry.rotations import gripper_rotation
+
+    lid = twin.body_pos("jar_lid")
+    T = np.eye(4)
+    T[:3, :3] = gripper_rotation(np.array([0.0, 0.0, -1.0]), 0.0)
+    above, at = T.copy(), T.copy()
+    above[:3, 3], at[:3, 3] = lid + [0, 0, 0.06], lid + [0, 0, 0.01]
+    q_above = kin.ik(above, twin.q_target)
+    twin.command_gripper(0.07)
+    twin.command_joints(q_above)
+    twin.sleep(3.0)
+    twin.command_joints(kin.ik(at, q_above, restarts=False))
+    twin.sleep(1.0)
+    twin.command_gripper(0.0)
+    twin.sleep(1.0)
+    assert twin.held is not None and 0.04 < twin.width < 0.06  # closed on the 5.4 cm lid
+    twin.command_joints(q_above)
+    twin.sleep(1.0)
+    assert twin.body_pos("jar_lid")[2] > lid[2] + 0.04
+    twin.command_gripper(0.07)
+    twin.sleep(1.0)
+    assert twin.held is None and twin.body_pos("jar_lid")[2] < lid[2] + 0.02  # fell back onto the jar or table
+    twin.close()
+
+
+@pytest.mark.slow
+def test_hiwe_real_twin_writes_results_and_resumes_without_repeating(tmp_path, capsys):
+    out = tmp_path / "twin"
+    args = ["real", "twin", "--tasks", "open_jar", "--groups", "1", "--episodes", "2", "--output_dir", str(out),
+            "--progress", "False"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "open_jar" in text and "PRIVILEGED" in text and "HiWE (paper, real arm)" in text
+    lines = (out / RESULTS_FILE).read_text().splitlines()
+    assert [json.loads(x)["seed"] for x in lines] == [0, 1]
+    with (out / RESULTS_FILE).open("a") as f:
+        f.write('{"task": "open_jar", "se')  # a line cut by a kill
+    assert main(args[:-4] + ["--episodes", "3", "--output_dir", str(out), "--progress", "False"]) == 0
+    seeds = [json.loads(x)["seed"] for x in (out / RESULTS_FILE).read_text().splitlines() if x.endswith("}")]
+    assert seeds == [0, 1, 2]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["tasks"]["open_jar"]["episodes"] == 3
+    assert (out / "open_jar" / "seed2" / "frames" / "meta.json").exists()
+
+
+def test_unknown_twin_tasks_are_refused(tmp_path, capsys):
+    assert main(["real", "twin", "--tasks", "fold_laundry", "--output_dir", str(tmp_path)]) == 2
+    assert "unknown real-cell tasks" in capsys.readouterr().err
