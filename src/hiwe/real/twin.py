@@ -222,7 +222,7 @@ class CellTwin:
                 if a in self.arm_geoms and b not in self.arm_geoms and a not in self.finger_geoms:
                     self.arm_contacts.add(self.id_to_name.get(int(self.geom_entity[b]), "scene"))
 
-    # --- the camera ----------------------------------------------------------------------------------------------------
+    # --- the camera -------------------------------------------------------------------------------------------
     @property
     def K(self) -> np.ndarray:
         """(3, 3) OpenCV intrinsics of the twin's camera (square pixels, principal point at the centre)."""

@@ -175,4 +175,5 @@ def table(summary: dict[str, dict], label: str) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["PAPER_REAL", "RESULTS_FILE", "episode_seed", "read_results", "run_twin_episode", "run_twin_eval", "summarize", "table"]
+__all__ = ["PAPER_REAL", "RESULTS_FILE", "episode_seed", "read_results", "run_twin_episode", "run_twin_eval",
+           "summarize", "table"]

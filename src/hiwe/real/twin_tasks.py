@@ -85,7 +85,7 @@ def open_drawer(rng: np.random.Generator) -> TwinTask:
     """Pull the drawer out of its cabinet (0.16 x 0.20 x 0.10 m, turned up to 20 degrees) by at least 6 cm."""
     c = np.array([rng.uniform(0.38, 0.42), rng.uniform(-0.08, 0.08)])
     yaw = rng.uniform(-np.radians(20), np.radians(20))
-    wood, front = "0.75 0.7 0.6 1", "0.6 0.45 0.3 1"
+    wood, front, metal = "0.75 0.7 0.6 1", "0.6 0.45 0.3 1", "0.2 0.2 0.22 1"
     shell = [("0 0 0.095", "0.08 0.1 0.005"), ("0.075 0 0.05", "0.005 0.1 0.05"),
              ("0 0.095 0.05", "0.08 0.005 0.05"), ("0 -0.095 0.05", "0.08 0.005 0.05")]
     walls = "\n".join(f'  <geom type="box" pos="{p}" size="{s}" rgba="{wood}" {SCENE_CONTACT}/>' for p, s in shell)
@@ -97,9 +97,9 @@ def open_drawer(rng: np.random.Generator) -> TwinTask:
     <geom type="box" pos="-0.004 0 0.045" size="0.004 0.088 0.043" mass="0.1" rgba="{front}" {DRAWER_CONTACT}/>
     <geom type="box" pos="0.07 0 0.006" size="0.07 0.085 0.004" mass="0.1" rgba="{wood}" {DRAWER_CONTACT}/>
     <body name="drawer_handle" pos="-0.055 0 0.05">
-      <geom type="box" size="0.005 0.045 0.006" mass="0.01" rgba="0.2 0.2 0.22 1" {DRAWER_CONTACT}/>
-      <geom type="box" pos="0.026 0.04 0" size="0.025 0.004 0.004" mass="0.005" rgba="0.2 0.2 0.22 1" {DRAWER_CONTACT}/>
-      <geom type="box" pos="0.026 -0.04 0" size="0.025 0.004 0.004" mass="0.005" rgba="0.2 0.2 0.22 1" {DRAWER_CONTACT}/>
+      <geom type="box" size="0.005 0.045 0.006" mass="0.01" rgba="{metal}" {DRAWER_CONTACT}/>
+      <geom type="box" pos="0.026 0.04 0" size="0.025 0.004 0.004" mass="0.005" rgba="{metal}" {DRAWER_CONTACT}/>
+      <geom type="box" pos="0.026 -0.04 0" size="0.025 0.004 0.004" mass="0.005" rgba="{metal}" {DRAWER_CONTACT}/>
     </body>
   </body>
 </body>"""
@@ -147,7 +147,8 @@ def sort_object(rng: np.random.Generator) -> TwinTask:
         walls = [("0 0 0.003", "0.055 0.055 0.003"), ("0.052 0 0.015", "0.003 0.055 0.015"),
                  ("-0.052 0 0.015", "0.003 0.055 0.015"), ("0 0.052 0.015", "0.055 0.003 0.015"),
                  ("0 -0.052 0.015", "0.055 0.003 0.015")]
-        geoms = "\n".join(f'  <geom type="box" pos="{p}" size="{sz}" rgba="{rgba}" {SCENE_CONTACT}/>' for p, sz in walls)
+        geoms = "\n".join(f'  <geom type="box" pos="{p}" size="{sz}" rgba="{rgba}" {SCENE_CONTACT}/>'
+                          for p, sz in walls)
         parts.append(f'<body name="{name}_bin" pos="{x:.4f} {y:.4f} 0">\n{geoms}\n</body>')
     ys = rng.permutation([rng.uniform(-0.10, -0.04), rng.uniform(0.04, 0.10)])
     for (name, rgba), y in zip(colours.items(), ys):

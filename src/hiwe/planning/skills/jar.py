@@ -3,10 +3,10 @@
 Reads the lid (a scene object whose name holds ``lid``, e.g. ``jar lid``) and, when present, the jar. World frame =
 robot base frame, metres.
 
-Open; ``pregrasp_height`` (0.10 m) above the lid's top; down to its mid-height (half its visible height below its top, at most 1.2 cm,
-at least 5 mm) with ``grasp=`` (HGM refines the grasp); close; lift 6.5 cm straight up (RLBench's demo). No twist:
-the lid has no thread (Manipulate-Anything's jar), and after HGM has chosen the grasp's yaw the skill could not
-say how far an absolute yaw would turn the wrist.
+Open; ``pregrasp_height`` (0.10 m) above the lid's top; down to its mid-height (half its visible height below its
+top, at most 1.2 cm, at least 5 mm) with ``grasp=`` (HGM refines the grasp); close; lift 6.5 cm straight up
+(RLBench's demo). No twist: the lid has no thread (Manipulate-Anything's jar), and after HGM has chosen the grasp's
+yaw the skill could not say how far an absolute yaw would turn the wrist.
 """
 
 from __future__ import annotations
