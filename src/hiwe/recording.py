@@ -1,10 +1,12 @@
 """Rerun recordings of episodes: every stage's product and the robot's motion on one simulated-time timeline.
 
 One ``.rrd`` file per episode (``rerun-sdk``, the ``viz`` extra; ``hiwe view DIR`` opens it). Timeline
-``sim_time``: simulated seconds since the episode's reset. Everything the agent computed before moving (the
-observation, points, lifted scene, plan, grasps) is logged at the time it was computed, 0 s for the HiWE pipeline;
-each planned joint path at the time its execution started; the robot's state at :attr:`EpisodeRecording.fps`
-samples per simulated second; the outcome at the end. World frame = HiWE's world (robot base) frame, metres.
+``sim_time``: simulated seconds since the episode's reset (on the real cell: the arm's clock, seconds since the
+episode's first command; :func:`hiwe.real.episode.record_real_episode`). Everything the agent computed before
+moving (the observation, points, lifted scene, plan, grasps) is logged at the time it was computed, 0 s for the
+HiWE pipeline; each planned joint path at the time its execution started; the robot's state at
+:attr:`EpisodeRecording.fps` samples per simulated second (the real arm: at each command); the outcome at the end.
+World frame = HiWE's world (robot base) frame, metres.
 
 Entities (what the tests read back)::
 
@@ -23,7 +25,7 @@ Entities (what the tests read back)::
     world/motion/executed               LineStrips3D: the TCP's executed trajectory (at the end)
     world/robot/tcp                     Points3D: the TCP, every sample (styling: one static row)
     world/robot/links                   Points3D + LineStrips3D: the arm's link origins and the chain, every sample
-    robot/joints | robot/gripper        Scalars: the 7 joint positions (rad) and the finger opening (m), every sample
+    robot/joints | robot/gripper        Scalars: the joint positions (7 Panda, 6 Piper; rad) and the finger opening (m)
     log                                 TextLog: the instruction, the pointer's answer, the plan, the outcome
     outcome                             TextDocument: success or the failed stage and reason
 """
@@ -106,7 +108,8 @@ class EpisodeRecording:
                      rr.LineStrips3D.from_fields(radii=0.006, colors=[(170, 170, 170)]), static=True)
 
     # --- time -------------------------------------------------------------------------------------------------
-    def _at(self, t: float) -> None:
+    def set_time(self, t: float) -> None:
+        """Log what follows at ``t`` seconds on the timeline."""
         self.rec.set_time(TIMELINE, duration=float(t))
 
     def now(self) -> float:
@@ -140,13 +143,26 @@ class EpisodeRecording:
         return bodies, parent
 
     def _log_robot(self, world, t: float) -> None:
-        """Buffer one sample (sent as columns by :meth:`flush_robot`: one call per entity, not one per sample)."""
-        self._buf["t"].append(t)
-        self.tcp.append(world.tcp_pose()[:3, 3].copy())
-        self._buf["links"].append(world.data.xpos[self._links[0]] - world.robot.origin_array)
-        self._buf["q"].append(world.q)
-        self._buf["width"].append(world.finger_width())
+        """Buffer one sample of a simulated robot."""
+        self.add_sample(t, world.tcp_pose()[:3, 3], world.data.xpos[self._links[0]] - world.robot.origin_array,
+                        world.q, world.finger_width())
+
+    def add_sample(self, t: float, tcp: np.ndarray, links: np.ndarray, q: np.ndarray, width: float) -> None:
+        """Buffer one robot sample at ``t`` seconds since the episode's start (sent as columns by
+        :meth:`flush_robot`: one call per entity, not one per sample): the TCP (3,), the link origins (L, 3) (the
+        chain of :meth:`set_chain`, or of the simulated robot's bodies) in the world frame, metres; the joints (J,)
+        radians; the finger opening, metres."""
+        self._buf["t"].append(float(t))
+        self.tcp.append(np.asarray(tcp, dtype=float).copy())
+        self._buf["links"].append(np.asarray(links, dtype=float))
+        self._buf["q"].append(np.asarray(q, dtype=float))
+        self._buf["width"].append(float(width))
         self.samples += 1
+
+    def set_chain(self, n_links: int) -> None:
+        """The robot is a serial chain of ``n_links`` link origins, base first (a robot outside MuJoCo: the real
+        arm, whose samples come from :meth:`add_sample`)."""
+        self._links = (np.arange(n_links), np.arange(n_links) - 1)
 
     def flush_robot(self) -> None:
         """Send the buffered robot samples, each at its simulated time (called by :meth:`log_episode` and
@@ -165,8 +181,9 @@ class EpisodeRecording:
         self.rec.send_columns("world/robot/links", indexes=idx, columns=[
             *rr.Points3D.columns(positions=links.reshape(-1, 3)).partition([links.shape[1]] * n),
             *rr.LineStrips3D.columns(strips=list(links[:, pairs].reshape(-1, 2, 3))).partition([len(pairs)] * n)])
+        qs = np.asarray(b["q"])
         self.rec.send_columns("robot/joints", indexes=idx,
-                              columns=rr.Scalars.columns(scalars=np.asarray(b["q"]).reshape(-1)).partition([7] * n))
+                              columns=rr.Scalars.columns(scalars=qs.reshape(-1)).partition([qs.shape[1]] * n))
         self.rec.send_columns("robot/gripper", indexes=idx, columns=rr.Scalars.columns(scalars=np.asarray(b["width"])))
         self._buf = {k: [] for k in b}
 
@@ -188,7 +205,7 @@ class EpisodeRecording:
                 mujoco.mj_kinematics(w.model, d)
                 R = d.site_xmat[w.tcp_site].reshape(3, 3)
                 curve.append(d.site_xpos[w.tcp_site] + w.robot.tcp_offset * R[:, 2] - w.robot.origin_array)
-            self._at(float(p["t_start"]) - self.t0)
+            self.set_time(float(p["t_start"]) - self.t0)
             self.rec.log(f"world/motion/planned/step_{p['step']}",
                          self.rr.LineStrips3D([np.asarray(curve)], radii=0.003, colors=[(120, 180, 255)]))
 
@@ -197,7 +214,7 @@ class EpisodeRecording:
         """Log what each stage produced (``art``: :class:`~hiwe.outcome.EpisodeArtefacts`) at ``t_stages`` and the
         outcome (``result``: :class:`~hiwe.outcome.EpisodeResult`) at the episode's end."""
         rr = self.rr
-        self._at(t_stages)
+        self.set_time(t_stages)
         self.rec.log("log", rr.TextLog(f"instruction: {result.instruction}"))
         if art is not None and art.observation is not None:
             for frame in art.observation.cameras.values():
@@ -219,16 +236,21 @@ class EpisodeRecording:
             if art.executed_plan is not None:
                 self.log_plan("executed", art.executed_plan)
             self.log_paths(getattr(art, "paths", None) or [])
+        text = "SUCCESS" if result.success else f"FAILURE at {result.failed_stage or 'task check'}: " \
+                                                 f"{result.failure_reason}"
+        self.log_outcome(f"{result.task} seed {result.seed}", text, result.success, self.now())
+
+    def log_outcome(self, title: str, text: str, success: bool, t_end: float) -> None:
+        """Send the buffered robot samples, then at ``t_end`` seconds the executed TCP trajectory and the outcome
+        (``text`` in the log and, after ``title``, as the ``outcome`` document)."""
+        rr = self.rr
         self.flush_robot()
-        t_end = self.now()
-        self._at(t_end)
+        self.set_time(t_end)
         if len(self.tcp) > 1:
             self.rec.log("world/motion/executed", rr.LineStrips3D([np.asarray(self.tcp)], radii=0.003,
                                                                    colors=[(255, 200, 0)]))
-        text = "SUCCESS" if result.success else f"FAILURE at {result.failed_stage or 'task check'}: " \
-                                                 f"{result.failure_reason}"
-        self.rec.log("log", rr.TextLog(f"outcome: {text}", level="INFO" if result.success else "ERROR"))
-        self.rec.log("outcome", rr.TextDocument(f"{result.task} seed {result.seed}: {text}"))
+        self.rec.log("log", rr.TextLog(f"outcome: {text}", level="INFO" if success else "ERROR"))
+        self.rec.log("outcome", rr.TextDocument(f"{title}: {text}"))
 
     def log_camera(self, frame) -> None:
         """A :class:`~hiwe.types.CameraFrame`: pose, pinhole, RGB and depth (NaN logged as 0 = invalid)."""

@@ -67,7 +67,8 @@ def _replayed_scene(tmp_path):
 def test_a_real_run_on_replayed_frames_produces_a_guarded_command_stream(tmp_path, capsys, instruction):
     frames = _replayed_scene(tmp_path)
     out = tmp_path / "run"
-    rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", instruction, "--output_dir", str(out)])
+    rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", instruction, "--output_dir", str(out),
+               "--viz", "rerun"])
     assert rc == 0, capsys.readouterr().out
     ep = json.loads((out / "real_episode.json").read_text())
     assert ep["failure"] is None and ep["pointer_answer"].startswith("{") and "block" in ep["pointer_answer"]
@@ -80,6 +81,12 @@ def test_a_real_run_on_replayed_frames_produces_a_guarded_command_stream(tmp_pat
         assert 0.005 <= kin.fk(q)[2, 3] <= 0.5
     strokes = [c["stroke_m"] for c in cmds if c["call"] == "GripperCtrl"]
     assert 0.0 in strokes[1:]  # the gripper closed (to grasp, or the fingers closed for the push)
+    pytest.importorskip("rerun")
+    from hiwe.recording import RRD_FILE, read_recording
+
+    rows = read_recording(out / RRD_FILE)  # the recording: one robot sample per joint command
+    assert len([r for r in rows["robot/joints"] if r["t"] is not None]) == len(joints)
+    assert "world/cameras/front/points" in rows and "world/plan/planned" in rows
 
 
 @pytest.mark.slow

@@ -163,3 +163,34 @@ def test_hiwe_real_twin_writes_results_and_resumes_without_repeating(tmp_path, c
 def test_unknown_twin_tasks_are_refused(tmp_path, capsys):
     assert main(["real", "twin", "--tasks", "fold_laundry", "--output_dir", str(tmp_path)]) == 2
     assert "unknown real-cell tasks" in capsys.readouterr().err
+
+
+def test_a_real_cell_episode_is_recorded_for_the_viewer(tmp_path):
+    pytest.importorskip("rerun")
+    from hiwe.real.twin_eval import run_twin_episode
+    from hiwe.recording import RRD_FILE, read_recording
+
+    out = tmp_path / "ep"
+    r = run_twin_episode("open_jar", 0, "oracle", make_planner_from_config(piper_planner()), out_dir=out,
+                         viz="rerun")
+    assert r["success"], r["reason"]
+    rows = read_recording(out / RRD_FILE)
+    ep = json.loads((out / "real_episode.json").read_text())
+    cam = rows["world/cameras/realsense"][0]
+    assert cam["t"] == 0.0 and cam["Pinhole:resolution"] == [[640.0, 480.0]]
+    assert rows["world/cameras/realsense/rgb"][0]["Image:buffer:len"] == 640 * 480 * 3
+    labels = rows["world/cameras/realsense/points"][0]["Points2D:labels"]
+    assert sorted(set(labels)) == ["jar", "jar lid"] and len(labels) == 10
+    assert len(rows["world/scene/objects/jar_lid"][0]["Points3D:positions"]) == 5
+    assert len(rows["world/plan/planned"][0]["Points3D:positions"]) == ep["plan_text"].count("\nmove ")
+    # one robot sample per joint command, at the command's time on the arm's (the twin's) clock
+    cmds = [json.loads(x) for x in (out / "commands.jsonl").read_text().splitlines()]
+    joint_t = np.array([c["t"] for c in cmds if c["call"] == "JointCtrl"])
+    tcp = [x for x in rows["world/robot/tcp"] if x["t"] is not None]
+    first = next(c["t"] for c in cmds if c["call"] == "GripperCtrl" and c["stroke_m"] > 0)  # the plan's "open"
+    np.testing.assert_allclose([x["t"] for x in tcp], joint_t - first, atol=1e-6)
+    joints = [x for x in rows["robot/joints"] if x["t"] is not None]
+    assert all(len(x["Scalars:scalars"]) == 6 for x in joints)
+    last = np.array(cmds[[i for i, c in enumerate(cmds) if c["call"] == "JointCtrl"][-1]]["joints_rad"])
+    np.testing.assert_allclose(tcp[-1]["Points3D:positions"][0], PiperKinematics().fk(last)[:3, 3], atol=1e-4)
+    assert rows["outcome"][-1]["TextDocument:text"] == ["real cell: all stages ran"]

@@ -17,6 +17,7 @@ import sys
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 from hiwe.errors import ConfigError
 from hiwe.perception.config import PointerConfig
@@ -158,6 +159,8 @@ class RealRunConfig:
     """the dry run's start joints, radians"""
     output_dir: str = "outputs/real/run"
     """real_episode.json and (dry run) commands.jsonl"""
+    viz: Literal["none", "rerun"] = "none"
+    """rerun: write episode.rrd (the frame, points, scene, plan and every command sent; hiwe view DIR opens it)"""
     pointer: PointerConfig = field(default_factory=PointerConfig)
     planner: PlannerConfig = field(default_factory=piper_planner)
     safety: SafetyLimits = field(default_factory=SafetyLimits)
@@ -199,7 +202,8 @@ def cmd_real_run(cfg: RealRunConfig) -> int:
     cam = _camera(cfg.camera, cfg.serial, cfg.cell, need_pose=not cfg.dry_run)
     try:
         with _arm(cfg.dry_run, cfg.start_joints, cfg.safety, cfg.can, out / "commands.jsonl") as arm:
-            ep = run_real_episode(cam, arm, pointer, planner, cfg.instruction, motion=cfg.motion, out_dir=out)
+            ep = run_real_episode(cam, arm, pointer, planner, cfg.instruction, motion=cfg.motion, out_dir=out,
+                                  viz=cfg.viz)
     finally:
         cam.stop()
     print(f"pointer: {ep.pointer_answer}")
@@ -282,6 +286,8 @@ class RealTwinConfig:
     """results.jsonl (resumed), summary.json, table.md; per episode real_episode.json, commands.jsonl, frames/"""
     video: bool = False
     """write each episode's episode.mp4 (the twin's camera, 10 frames per simulated second)"""
+    viz: Literal["none", "rerun"] = "none"
+    """rerun: each episode's episode.rrd, as hiwe real run writes it (times: the twin's simulated seconds)"""
     progress: bool = True
     pointer: PointerConfig = field(default_factory=lambda: PointerConfig(backend="oracle"))
     planner: PlannerConfig = field(default_factory=piper_planner)
@@ -308,7 +314,7 @@ def cmd_real_twin(cfg: RealTwinConfig) -> int:
     results = run_twin_eval(tasks, cfg.groups, cfg.episodes, cfg.output_dir,
                             (lambda: "oracle") if oracle else (lambda: make_pointer(cfg.pointer)),
                             make_planner_from_config(cfg.planner), progress=cfg.progress, motion=cfg.motion,
-                            safety=cfg.safety, T_base_camera=pose, video=cfg.video)
+                            safety=cfg.safety, T_base_camera=pose, video=cfg.video, viz=cfg.viz)
     results = [r for r in results if r["task"] in tasks]
     summary = summarize(results, cfg.groups)
     label = (f"twin: pointer {cfg.pointer.backend}{' (PRIVILEGED, twin masks)' if oracle else ''}, planner "

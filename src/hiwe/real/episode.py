@@ -55,13 +55,16 @@ class RealEpisode:
 
 
 def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, instruction: str, *,
-                     motion: RealMotionConfig | None = None, out_dir: str | Path | None = None) -> RealEpisode:
+                     motion: RealMotionConfig | None = None, out_dir: str | Path | None = None,
+                     viz: str = "none") -> RealEpisode:
     """Observe with ``camera``, point, lift, plan and execute on ``arm`` (see the module docstring).
 
     A :class:`~hiwe.errors.HiWEError` of any stage ends the episode with that stage recorded (nothing after it
-    runs); ``out_dir`` gets ``real_episode.json``.
+    runs); ``out_dir`` gets ``real_episode.json`` and, with ``viz="rerun"``, ``episode.rrd``
+    (:func:`record_real_episode`).
     """
     ep = RealEpisode(instruction=instruction)
+    products: dict[str, Any] = {}
     t = time.perf_counter()
 
     def lap(name: str) -> None:
@@ -71,21 +74,21 @@ def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, ins
         t = now
 
     try:
-        frame = camera.read()
+        frame = products["frame"] = camera.read()
         q, width = arm.joints(), arm.gripper_width()
         obs = Observation(cameras={frame.name: frame}, instruction=instruction, gripper_open=width > 0.01,
                           tcp_position=arm.kin.fk(q)[:3, 3], joint_positions=q, finger_width=width)
         lap("observe")
-        pointed = pointer.point(frame, instruction)
+        pointed = products["pointed"] = pointer.point(frame, instruction)
         ep.pointer_answer = pointed.raw_text
         lap("point")
         lo = arm.guard.limits.box_low
         # the planner's workspace: the safety box down to the table (objects rest on it; the waypoints are checked
         # against the box itself before the arm moves)
         box = Workspace(low=(lo[0], lo[1], min(lo[2], 0.0)), high=arm.guard.limits.box_high)
-        scene = lift_scene(obs, pointed, box, obstacles=False)
+        scene = products["scene"] = lift_scene(obs, pointed, box, obstacles=False)
         lap("lift")
-        plan = planner.plan(scene, rng=np.random.default_rng(0))
+        plan = products["plan"] = planner.plan(scene, rng=np.random.default_rng(0))
         ep.plan_text = plan.raw_text
         lap("plan")
         ep.steps = execute_plan(arm, plan, motion)
@@ -97,4 +100,46 @@ def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, ins
         p = Path(out_dir)
         p.mkdir(parents=True, exist_ok=True)
         (p / "real_episode.json").write_text(json.dumps(ep.__dict__, indent=1, default=str))
+        if viz == "rerun":
+            from hiwe.recording import RRD_FILE
+
+            record_real_episode(p / RRD_FILE, ep, arm, **products)
     return ep
+
+
+def record_real_episode(path: str | Path, ep: RealEpisode, arm: PiperArm, *, frame: Any = None, pointed: Any = None,
+                        scene: Any = None, plan: Any = None) -> Path:
+    """A Rerun recording of a real-cell episode (the entities of :mod:`hiwe.recording`, the real arm's subset):
+    at 0 s the camera (pose, pinhole, RGB, depth), the pointer's points, the lifted objects, the plan; then every
+    joint command the arm sent, at its time on the arm's clock since the first command (TCP, link origins by the
+    kinematic model, joints, the commanded gripper stroke); at the end the executed TCP path and the outcome."""
+    from hiwe.recording import EpisodeRecording
+
+    rec = EpisodeRecording(path, "real_cell")
+    rec.set_time(0.0)
+    rec.rec.log("log", rec.rr.TextLog(f"instruction: {ep.instruction}"))
+    if frame is not None:
+        rec.log_camera(frame)
+    if pointed is not None:
+        rec.log_points2d(pointed)
+        rec.rec.log("log", rec.rr.TextLog(f"pointer ({pointed.camera}): {pointed.raw_text}"))
+    if scene is not None:
+        rec.log_scene(scene)
+    if plan is not None:
+        rec.log_plan("planned", plan)
+        rec.rec.log("log", rec.rr.TextLog(f"plan:\n{plan.raw_text}"))
+    rec.set_chain(8)  # the base, links 1..6, the TCP
+    t0 = arm.sent[0]["t"] if arm.sent else 0.0
+    width, t = 0.0, 0.0
+    for c in arm.sent:
+        t = c["t"] - t0
+        if "gripper_m" in c:
+            width = c["gripper_m"]
+            continue
+        frames = arm.kin.frames(c["q"])
+        rec.add_sample(t, frames[-1][:3, 3], np.array([np.zeros(3)] + [F[:3, 3] for F in frames]), c["q"], width)
+    f = ep.failure
+    text = "all stages ran" if f is None else f"FAILURE at {f['stage']}: {f['error_type']}: {f['message']}"
+    rec.log_outcome("real cell", text, f is None, t)
+    rec.close()
+    return Path(path)

@@ -49,6 +49,8 @@ class PiperArm:
         self.clock, self.sleep = clock, sleep
         self.connected = False
         self.target: np.ndarray | None = None  # the last joint target sent
+        #: every command sent, in order: ``{"t": clock s, "q": (6,) rad}`` or ``{"t", "gripper_m"}``
+        self.sent: list[dict] = []
 
     @classmethod
     def open(cls, can: str = "can0", **kw: Any) -> PiperArm:
@@ -123,6 +125,7 @@ class PiperArm:
         self.sdk.ModeCtrl(CAN_COMMAND_MODE, MOVE_J, int(self.guard.limits.speed_percent), 0x00)
         self.sdk.JointCtrl(*rad_to_mdeg(q))
         self.target = q
+        self.sent.append({"t": self.clock(), "q": np.asarray(q, dtype=float).copy()})
 
     def follow(self, path: np.ndarray, dt: float) -> None:
         """Stream a joint path (N, 6) radians, one target every ``dt`` seconds; every target is checked before the
@@ -163,6 +166,7 @@ class PiperArm:
         self._ensure_connected()
         w, f = self.guard.check_gripper(width_m, effort)
         self.sdk.GripperCtrl(m_to_um(w)[0], effort_to_sdk(f), 0x01, 0)
+        self.sent.append({"t": self.clock(), "gripper_m": float(w)})
 
     def emergency_stop(self) -> None:
         """Send the emergency stop; every command is refused until :meth:`resume`."""
