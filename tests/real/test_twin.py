@@ -194,3 +194,36 @@ def test_a_real_cell_episode_is_recorded_for_the_viewer(tmp_path):
     last = np.array(cmds[[i for i, c in enumerate(cmds) if c["call"] == "JointCtrl"][-1]]["joints_rad"])
     np.testing.assert_allclose(tcp[-1]["Points3D:positions"][0], PiperKinematics().fk(last)[:3, 3], atol=1e-4)
     assert rows["outcome"][-1]["TextDocument:text"] == ["real cell: all stages ran"]
+
+
+def test_calibration_recovers_the_twins_camera_from_board_views_it_rendered():
+    """The capture loop of hiwe real calibrate on the twin: the arm (through its safety guard) carries a ChArUco
+    board through 15 poses, the twin's camera renders each view, the solver recovers the camera's pose."""
+    from hiwe.real.calibrate import capture_and_solve
+    from hiwe.real.calibration import CharucoSpec
+    from hiwe.real.twin import TwinCamera
+    from hiwe.real.twin_model import charuco_tool, default_camera_pose
+
+    kin, spec, T_cam = PiperKinematics(), CharucoSpec(), default_camera_pose()
+    qc = np.array([0.0, 1.5, -1.2, 0.0, 0.4, 0.0])
+    # the board faces the camera at qc, 6 cm in front of the gripper (toward the camera)
+    R_f = kin.frames(qc)[5][:3, :3]
+    R_fb = R_f.T @ T_cam[:3, :3]
+    w, h = spec.squares_x * spec.square_m, spec.squares_y * spec.square_m
+    centre = np.array([0.0, 0.0, 0.10]) + R_f.T @ (-T_cam[:3, 2]) * 0.06
+    T_fb = np.eye(4)
+    T_fb[:3, :3], T_fb[:3, 3] = R_fb, centre - R_fb[:, 0] * w / 2 - R_fb[:, 1] * h / 2
+    twin = CellTwin(tool=charuco_tool(spec, T_fb), q0=qc)
+    arm = PiperArm(TwinSDK(twin), clock=twin.clock, sleep=twin.sleep)
+    arm.connect()
+    rng = np.random.default_rng(0)
+    poses = [qc + rng.uniform(-1, 1, 6) * np.array([0.25, 0.12, 0.12, 0.35, 0.25, 0.35]) for _ in range(15)]
+    res, report = capture_and_solve(arm, TwinCamera(twin), poses, spec=spec, settle_s=0.2, log=lambda *a: None)
+    assert report["views"] >= 12
+    err_mm = np.linalg.norm(res.T_base_camera[:3, 3] - T_cam[:3, 3]) * 1000
+    dR = res.T_base_camera[:3, :3].T @ T_cam[:3, :3]
+    err_deg = np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1)))
+    assert err_mm < 2.0 and err_deg < 0.2, (err_mm, err_deg)
+    T_tcp_board = np.linalg.inv(kin.frames(qc)[-1]) @ kin.frames(qc)[5] @ T_fb
+    np.testing.assert_allclose(res.T_gripper_board[:3, 3], T_tcp_board[:3, 3], atol=0.002)
+    twin.close()

@@ -49,6 +49,7 @@ class CellTwin:
         q0: the arm's start joints (6,) radians.
         kinematics: the arm's model (its TCP offset shapes the gripper).
         size: image (width, height), pixels; ``fovy_deg`` the vertical field of view.
+        tool: what the flange holds, :func:`~hiwe.real.twin_model.charuco_tool`'s (MJCF, assets MJCF, files).
     """
 
     joint_speed = 1.0  # rad/s, above the safety limit so that the twin keeps up with every accepted command
@@ -56,12 +57,15 @@ class CellTwin:
 
     def __init__(self, task: TwinTask | None = None, *, T_base_camera: np.ndarray | None = None,
                  q0: np.ndarray | None = None, kinematics: PiperKinematics | None = None,
-                 size: tuple[int, int] = CAMERA_SIZE, fovy_deg: float = CAMERA_FOVY) -> None:
+                 size: tuple[int, int] = CAMERA_SIZE, fovy_deg: float = CAMERA_FOVY,
+                 tool: tuple[str, str, dict[str, bytes]] | None = None) -> None:
         self.task, self.kin = task, kinematics or PiperKinematics()
         self.T_base_camera = default_camera_pose() if T_base_camera is None else np.asarray(T_base_camera, float)
         self.size, self.fovy = size, float(fovy_deg)
-        xml = cell_xml(self.kin, self.T_base_camera, self.fovy, size, task.bodies if task else "")
-        self.model = mujoco.MjModel.from_xml_string(xml)
+        tool_xml, asset_xml, files = tool or ("", "", {})
+        xml = cell_xml(self.kin, self.T_base_camera, self.fovy, size, task.bodies if task else "", tool_xml,
+                       asset_xml)
+        self.model = mujoco.MjModel.from_xml_string(xml, files)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.arm_qpos = np.array([m.joint(f"joint{i}").qposadr[0] for i in range(1, 7)])

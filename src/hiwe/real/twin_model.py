@@ -47,9 +47,10 @@ def link_offset(i: int) -> tuple[np.ndarray, np.ndarray]:
     return Rx @ np.array([a, 0.0, d]), Rx @ _rot_z(theta)
 
 
-def piper_xml(kin: PiperKinematics, rgba: str = "0.82 0.82 0.84 1") -> str:
+def piper_xml(kin: PiperKinematics, rgba: str = "0.82 0.82 0.84 1", tool: str = "") -> str:
     """The arm's bodies (``link1`` .. ``link6``, joints ``joint1`` .. ``joint6``, the gripper's ``finger_left`` /
-    ``finger_right`` slides ``finger_joint_l`` / ``finger_joint_r``, site ``tcp``) as MJCF under the world body."""
+    ``finger_right`` slides ``finger_joint_l`` / ``finger_joint_r``, site ``tcp``) as MJCF under the world body;
+    ``tool``: MJCF placed on the flange (``link6``), e.g. :func:`charuco_tool`'s board."""
     lim = kin.limits
     out = [f'<geom name="base" type="cylinder" size="0.06 0.0575" pos="0 0 0.0575" rgba="{rgba}" {ARM_CONTACT}/>']
     closing = []
@@ -84,6 +85,7 @@ def piper_xml(kin: PiperKinematics, rgba: str = "0.82 0.82 0.84 1") -> str:
                    f'rgba="{dark}" friction="1.5 0.05 0.001" {ARM_CONTACT}/>')
         out.append("</body>")
     out.append(f'<site name="tcp" pos="0 0 {tcp:.5f}" size="0.004"/>')
+    out.append(tool)
     return "\n".join(out + closing)
 
 
@@ -107,12 +109,37 @@ def default_camera_pose() -> np.ndarray:
     return T
 
 
+def charuco_tool(spec, T_flange_board: np.ndarray, px_per_square: int = 60) -> tuple[str, str, dict[str, bytes]]:
+    """A printed ChArUco board (``spec``: :class:`hiwe.real.calibration.CharucoSpec`) held at ``T_flange_board``
+    ((4, 4), the board's frame in the flange's: origin at the board's first corner, x along its columns, y along its
+    rows, its printed side toward -z, as OpenCV's board model): (tool MJCF, asset MJCF, asset files)."""
+    import cv2
+
+    img = spec.image(px_per_square)
+    ok, png = cv2.imencode(".png", np.repeat(img[..., None], 3, axis=2))
+    assert ok
+    w, h = spec.squares_x * spec.square_m, spec.squares_y * spec.square_m
+    T = np.asarray(T_flange_board, dtype=float)
+    # one quad, both windings (visible from either side); texture (u, v) = (x / w, y / h), image row 0 at y = 0
+    vertex = f"0 0 0  {w} 0 0  {w} {h} 0  0 {h} 0"
+    tex = "0 0  1 0  1 1  0 1"
+    asset = (f'<texture name="charuco" type="2d" file="charuco.png"/>'
+             f'<material name="charuco" texture="charuco" specular="0" shininess="0" emission="1"/>'
+             f'<mesh name="charuco" vertex="{vertex}" texcoord="{tex}" face="0 1 2  0 2 3  0 2 1  0 3 2" '
+             f'inertia="shell"/>')
+    tool = (f'<geom name="charuco" type="mesh" mesh="charuco" material="charuco" pos="{_fmt(T[:3, 3])}" '
+            f'quat="{_fmt(mat_to_quat(T[:3, :3]))}" contype="0" conaffinity="0" mass="0"/>')
+    return tool, asset, {"charuco.png": png.tobytes()}
+
+
 def cell_xml(kin: PiperKinematics, T_base_camera: np.ndarray, fovy_deg: float, size: tuple[int, int],
-             scene: str = "") -> str:
-    """The whole twin: table (top at z = 0), light, camera, the arm, and ``scene`` (the task's bodies, MJCF)."""
+             scene: str = "", tool: str = "", asset: str = "") -> str:
+    """The whole twin: table (top at z = 0), light, camera, the arm (``tool`` on its flange), ``scene`` (the task's
+    bodies, MJCF) and ``asset`` (textures, meshes)."""
     w, h = size
     return f"""<mujoco model="piper_cell_twin">
 <compiler angle="radian" autolimits="true"/>
+<asset>{asset}</asset>
 <option timestep="0.002" gravity="0 0 -9.81" cone="elliptic" impratio="10"/>
 <visual><global offwidth="{max(w, 640)}" offheight="{max(h, 480)}"/><quality shadowsize="0"/></visual>
 <default><geom friction="1 0.01 0.001" solref="0.004 1"/></default>
@@ -121,11 +148,11 @@ def cell_xml(kin: PiperKinematics, T_base_camera: np.ndarray, fovy_deg: float, s
 <light pos="0.6 -0.4 1.2" dir="-0.3 0.3 -1" diffuse="0.4 0.4 0.4"/>
 <geom name="table" type="box" size="0.6 0.6 0.02" pos="0.3 0 -0.02" rgba="0.55 0.45 0.35 1" {SCENE_CONTACT}/>
 {camera_xml(T_base_camera, fovy_deg)}
-{piper_xml(kin)}
+{piper_xml(kin, tool=tool)}
 {scene}
 </worldbody>
 </mujoco>"""
 
 
-__all__ = ["ARM_CONTACT", "FINGER_HALF", "SCENE_CONTACT", "camera_xml", "cell_xml", "default_camera_pose",
-           "link_offset", "piper_xml"]
+__all__ = ["ARM_CONTACT", "FINGER_HALF", "SCENE_CONTACT", "camera_xml", "cell_xml", "charuco_tool",
+           "default_camera_pose", "link_offset", "piper_xml"]
