@@ -78,6 +78,27 @@ def gripper_lines(pose: np.ndarray, width: float, depth: float = 0.05) -> list[n
     return [np.stack([p + x, back + x, back - x, p - x]), np.stack([back, back - z * 0.04])]
 
 
+def blueprint(camera: str = "front") -> Any:
+    """The viewer's default layout: the 3D world large on the left; on the right ``camera``'s image with the
+    pointer's points, the outcome, the joints over time and the log."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="/world", name="world (robot base frame, m)"),
+            rrb.Vertical(
+                rrb.Spatial2DView(origin=f"/world/cameras/{camera}", name=f"{camera} camera and points"),
+                rrb.TextDocumentView(origin="/outcome", name="outcome"),
+                rrb.TimeSeriesView(origin="/robot", name="joints (rad), gripper (m)"),
+                rrb.TextLogView(origin="/log", name="instruction, answers, plan"),
+                row_shares=[3, 1, 2, 2],
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
 class EpisodeRecording:
     """A Rerun recording of one episode, written to ``path`` as it goes.
 
@@ -88,14 +109,15 @@ class EpisodeRecording:
         path: the ``.rrd`` file (its directory is created).
         name: the recording's name (the episode: ``<task>_seed<seed>``).
         fps: robot-state samples per simulated second.
+        camera: the camera the viewer's layout shows beside the 3D view (:func:`blueprint`).
     """
 
-    def __init__(self, path: str | Path, name: str, *, fps: float = 20.0) -> None:
+    def __init__(self, path: str | Path, name: str, *, fps: float = 20.0, camera: str = "front") -> None:
         rr = require_rerun()
         self.rr, self.path, self.fps = rr, Path(path), float(fps)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream("hiwe", recording_id=f"{name}-{uuid.uuid4().hex[:8]}")
-        self.rec.save(str(self.path))
+        self.rec.save(str(self.path), default_blueprint=blueprint(camera))
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self.t0: float | None = None
         self._next = 0.0
@@ -377,5 +399,5 @@ def describe_recording(path: str | Path) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["RRD_FILE", "TIMELINE", "EpisodeRecording", "describe_recording", "entity_name", "gripper_lines",
+__all__ = ["RRD_FILE", "TIMELINE", "EpisodeRecording", "blueprint", "describe_recording", "entity_name", "gripper_lines",
            "read_recording", "require_rerun"]

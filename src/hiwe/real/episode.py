@@ -115,7 +115,7 @@ def record_real_episode(path: str | Path, ep: RealEpisode, arm: PiperArm, *, fra
     kinematic model, joints, the commanded gripper stroke); at the end the executed TCP path and the outcome."""
     from hiwe.recording import EpisodeRecording
 
-    rec = EpisodeRecording(path, "real_cell")
+    rec = EpisodeRecording(path, "real_cell", camera=frame.name if frame is not None else "realsense")
     rec.set_time(0.0)
     rec.rec.log("log", rec.rr.TextLog(f"instruction: {ep.instruction}"))
     if frame is not None:
