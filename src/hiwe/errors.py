@@ -203,6 +203,10 @@ class RobotConnectionError(MotionError):
     """The real arm did not connect, enable or answer within its timeout."""
 
 
+class NotApprovedError(MotionError):
+    """The operator did not approve a plan (``hiwe real run --confirm``): nothing was sent to the arm."""
+
+
 # --- failures as values ---------------------------------------------------------------------------------------
 #: Failure stages that are not pipeline stages: a configuration error, the task's check alone, a bug (an exception
 #: that is no HiWEError), a worker process that died, an episode that ran past its time limit.

@@ -399,5 +399,5 @@ def describe_recording(path: str | Path) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["RRD_FILE", "TIMELINE", "EpisodeRecording", "blueprint", "describe_recording", "entity_name", "gripper_lines",
-           "read_recording", "require_rerun"]
+__all__ = ["RRD_FILE", "TIMELINE", "EpisodeRecording", "blueprint", "describe_recording", "entity_name",
+           "gripper_lines", "read_recording", "require_rerun"]

@@ -106,3 +106,29 @@ def test_the_oracle_pointer_is_refused_on_the_real_cell(tmp_path, capsys):
     assert main(["real", "run", "--instruction", "pick up the cup", "--pointer.backend", "oracle",
                  "--output_dir", str(tmp_path)]) == 2
     assert "the real cell has none" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("answer, moved", [("n\n", False), ("y\n", True)])
+def test_the_real_arm_moves_only_after_the_operator_approves_the_plan(tmp_path, capsys, monkeypatch, answer, moved):
+    import io
+
+    from fake_piper import FakePiperSDK
+
+    from hiwe.real.piper import PiperArm
+
+    frames = _replayed_scene(tmp_path)
+    sdk = FakePiperSDK(joints_mdeg=[0, 57296, -57296, 0, 28648, 0])  # the ready pose
+    monkeypatch.setattr(PiperArm, "open", classmethod(lambda cls, can="can0", **kw: cls(sdk, **kw)))
+    monkeypatch.setattr("sys.stdin", io.StringIO(answer))
+    monkeypatch.setattr("time.sleep", lambda s: None)
+    out = tmp_path / "run"
+    rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", "put the block on the target",
+               "--output_dir", str(out), "--dry_run", "False", "--cell", ""])
+    text = capsys.readouterr()
+    assert "Move the arm? [y/N]" in text.out and (out / "points.png").exists()
+    joint_calls = [c for c in sdk.calls if c[0] == "JointCtrl"]
+    assert bool(joint_calls) == moved
+    ep = json.loads((out / "real_episode.json").read_text())
+    if not moved:
+        assert rc == 1 and ep["failure"]["error_type"] == "NotApprovedError"

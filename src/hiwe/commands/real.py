@@ -155,6 +155,8 @@ class RealRunConfig:
     """run on a virtual arm and write the commands instead of moving the real one"""
     can: str = "can0"
     """the real arm's CAN port (with --dry_run False)"""
+    confirm: bool = True
+    """with --dry_run False: show the plan (and write points.png) and move only after the answer y"""
     start_joints: tuple[float, float, float, float, float, float] = READY
     """the dry run's start joints, radians"""
     output_dir: str = "outputs/real/run"
@@ -186,6 +188,19 @@ def _camera(camera: str, serial: str = "", cell: str = "", need_pose: bool = Fal
     return cam
 
 
+def _approve(out: Path, safety: SafetyLimits, *, plan, frame, pointed) -> bool:
+    """Show the plan (text; the points drawn on the frame in ``out/points.png``) and ask before the arm moves."""
+    from hiwe.viz import draw_points
+
+    out.mkdir(parents=True, exist_ok=True)
+    draw_points(frame, pointed).save(out / "points.png")
+    print(f"pointer: {pointed.raw_text}  (drawn: {out / 'points.png'})")
+    print(plan.raw_text)
+    print(f"safety box {list(safety.box_low)} .. {list(safety.box_high)} m; speed <= {safety.max_joint_speed_rad_s} "
+          f"rad/s. Move the arm? [y/N] ", end="", flush=True)
+    return sys.stdin.readline().strip().lower() == "y"
+
+
 def cmd_real_run(cfg: RealRunConfig) -> int:
     """``hiwe real run``: 0 when every stage ran, 1 when a stage failed (recorded in real_episode.json)."""
     from hiwe.perception.config import make_pointer
@@ -203,7 +218,8 @@ def cmd_real_run(cfg: RealRunConfig) -> int:
     try:
         with _arm(cfg.dry_run, cfg.start_joints, cfg.safety, cfg.can, out / "commands.jsonl") as arm:
             ep = run_real_episode(cam, arm, pointer, planner, cfg.instruction, motion=cfg.motion, out_dir=out,
-                                  viz=cfg.viz)
+                                  viz=cfg.viz, approve=None if cfg.dry_run or not cfg.confirm else
+                                  lambda **kw: _approve(out, cfg.safety, **kw))
     finally:
         cam.stop()
     print(f"pointer: {ep.pointer_answer}")

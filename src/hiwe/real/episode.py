@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hiwe.errors import HiWEError, failure_from_exception
+from hiwe.errors import HiWEError, NotApprovedError, failure_from_exception
 from hiwe.geometry.lifting import lift_scene
 from hiwe.real.execute import RealMotionConfig, execute_plan
 from hiwe.real.piper import PiperArm
@@ -56,12 +57,13 @@ class RealEpisode:
 
 def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, instruction: str, *,
                      motion: RealMotionConfig | None = None, out_dir: str | Path | None = None,
-                     viz: str = "none") -> RealEpisode:
+                     viz: str = "none", approve: Callable[..., bool] | None = None) -> RealEpisode:
     """Observe with ``camera``, point, lift, plan and execute on ``arm`` (see the module docstring).
 
     A :class:`~hiwe.errors.HiWEError` of any stage ends the episode with that stage recorded (nothing after it
     runs); ``out_dir`` gets ``real_episode.json`` and, with ``viz="rerun"``, ``episode.rrd``
-    (:func:`record_real_episode`).
+    (:func:`record_real_episode`). ``approve(plan=, frame=, pointed=)``, when given, is asked before the arm
+    moves: False ends the episode in the motion stage (``NotApproved``) with nothing sent.
     """
     ep = RealEpisode(instruction=instruction)
     products: dict[str, Any] = {}
@@ -91,6 +93,8 @@ def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, ins
         plan = products["plan"] = planner.plan(scene, rng=np.random.default_rng(0))
         ep.plan_text = plan.raw_text
         lap("plan")
+        if approve is not None and not approve(plan=plan, frame=frame, pointed=pointed):
+            raise NotApprovedError("the operator did not approve the plan: nothing was sent")
         ep.steps = execute_plan(arm, plan, motion)
         lap("motion")
     except HiWEError as e:
