@@ -83,20 +83,12 @@ def blueprint(camera: str = "front") -> Any:
     pointer's points, the outcome, the joints over time and the log."""
     import rerun.blueprint as rrb
 
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin="/world", name="world (robot base frame, m)"),
-            rrb.Vertical(
-                rrb.Spatial2DView(origin=f"/world/cameras/{camera}", name=f"{camera} camera and points"),
-                rrb.TextDocumentView(origin="/outcome", name="outcome"),
-                rrb.TimeSeriesView(origin="/robot", name="joints (rad), gripper (m)"),
-                rrb.TextLogView(origin="/log", name="instruction, answers, plan"),
-                row_shares=[3, 1, 2, 2],
-            ),
-            column_shares=[3, 2],
-        ),
-        collapse_panels=True,
-    )
+    side = rrb.Vertical(rrb.Spatial2DView(origin=f"/world/cameras/{camera}", name=f"{camera} camera and points"),
+                        rrb.TextDocumentView(origin="/outcome", name="outcome"),
+                        rrb.TimeSeriesView(origin="/robot", name="joints (rad), gripper (m)"),
+                        rrb.TextLogView(origin="/log", name="instruction, answers, plan"), row_shares=[3, 1, 2, 2])
+    world = rrb.Spatial3DView(origin="/world", name="world (robot base frame, m)")
+    return rrb.Blueprint(rrb.Horizontal(world, side, column_shares=[3, 2]), collapse_panels=True)
 
 
 class EpisodeRecording:
