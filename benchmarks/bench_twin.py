@@ -12,6 +12,7 @@ wall time per episode.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -42,8 +43,7 @@ def main() -> None:
     wall = time.perf_counter() - t0
     results = [r for r in read_results(Path(args.output_dir) / RESULTS_FILE) if r["task"] in TWIN_TASKS]
     summary = summarize(results, args.groups)
-    label = (f"twin: pointer {args.pointer}{' (PRIVILEGED, twin masks)' if args.pointer == 'oracle' else ''}, "
-             "planner rules (scripted, Piper heights), no obstacles, no HGM")
+    label = json.loads((Path(args.output_dir) / "summary.json").read_text())["label"]  # what hiwe real twin ran
     sim = np.array([r.get("sim_s", np.nan) for r in results], dtype=float)
     ep_wall = np.array([r.get("wall_s", np.nan) for r in results], dtype=float)
     contacts = sum(1 for r in results if r.get("arm_contacts"))
@@ -54,9 +54,10 @@ def main() -> None:
         f"{args.pointer} --write BENCHMARKS.md` (commit {git_rev()}). Machine: {machine()}.",
         f"{len(results)} episodes ({args.groups} trial groups x {args.episodes} episodes per task, seeds 1000 g + e, "
         "object poses drawn per seed). Each episode is `hiwe real run`'s dry run on the twin's 640 x 480 camera "
-        "frame: pointer, lifting (no obstacle points), the rules planner, the Piper's IK and every command through "
-        "the safety guard; the twin executes the command stream (a kinematic arm, a gripper that holds what both "
-        "fingers touch, objects under MuJoCo physics) and the task's check judges the settled scene.",
+        "frame: pointer, lifting, the sensor-only world (the Piper's own model removes the arm from the depth cloud; "
+        "the table plane; the obstacle points), the rules planner at the Piper's heights, the Piper's IK and every "
+        "command through the safety guard; the twin executes the command stream (a kinematic arm, a gripper that "
+        "holds what both fingers touch, objects under MuJoCo physics) and the task's check judges the settled scene.",
         "",
         table(summary, label),
         "",

@@ -21,6 +21,7 @@ from hiwe.real.safety import SafetyLimits
 from hiwe.real.twin import CellTwin, TwinOraclePointer, TwinSDK
 from hiwe.real.twin_eval import RESULTS_FILE
 from hiwe.real.twin_tasks import TWIN_TASKS, twin_task
+from hiwe.real.world import RealWorld
 
 
 def test_the_twins_arm_is_the_kinematic_model():
@@ -90,7 +91,7 @@ def test_each_real_task_runs_on_replayed_twin_frames_inside_the_limits_and_succe
     planner = make_planner_from_config(piper_planner())
     # PRIVILEGED (the twin's masks): this test is about the command stream, not perception
     ep = run_real_episode(camera, arm, TwinOraclePointer(twin, task.relevant), planner, task.instruction,
-                          out_dir=tmp_path / "run")
+                          out_dir=tmp_path / "run", world=RealWorld())  # the sensor world, as hiwe real run
     assert ep.failure is None, ep.failure
     assert _stream_within_limits(sdk, limits, arm.kin) > 20
     strokes = [c["stroke_m"] for c in sdk.commands if c["call"] == "GripperCtrl"]

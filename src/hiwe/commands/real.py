@@ -140,8 +140,8 @@ def cmd_real_record(cfg: RealRecordConfig) -> int:
 
 @dataclass(frozen=True)
 class RealRunConfig:
-    """One episode on the real cell: the camera's frame, the pointer, the planner and the arm (a dry run by default).
-    No obstacle points and no HGM refinement yet (docs/real-robot.md)."""
+    """One episode on the real cell: the camera's frame, the pointer, the sensor-only world, the planner and the arm (a
+    dry run by default). No HGM refinement and no path collision checks yet (docs/real-robot.md)."""
 
     instruction: str = ""
     """what to do"""
@@ -163,6 +163,8 @@ class RealRunConfig:
     """real_episode.json and (dry run) commands.jsonl"""
     viz: Literal["none", "rerun"] = "none"
     """rerun: write episode.rrd (the frame, points, scene, plan and every command sent; hiwe view DIR opens it)"""
+    obstacles: bool = True
+    """give the planner obstacle points from the sensor-only world (the Piper's self-filter, the table plane)"""
     pointer: PointerConfig = field(default_factory=PointerConfig)
     planner: PlannerConfig = field(default_factory=piper_planner)
     safety: SafetyLimits = field(default_factory=SafetyLimits)
@@ -186,6 +188,13 @@ def _camera(camera: str, serial: str = "", cell: str = "", need_pose: bool = Fal
         raise ConfigError(f"--camera must be realsense or replay:DIR, got {camera!r}")
     cam.start()
     return cam
+
+
+def _world(obstacles: bool):
+    """The real cell's sensor world (:class:`hiwe.real.world.RealWorld`), or None without obstacles."""
+    from hiwe.real.world import RealWorld
+
+    return RealWorld() if obstacles else None
 
 
 def _approve(out: Path, safety: SafetyLimits, *, plan, frame, pointed) -> bool:
@@ -218,7 +227,8 @@ def cmd_real_run(cfg: RealRunConfig) -> int:
     try:
         with _arm(cfg.dry_run, cfg.start_joints, cfg.safety, cfg.can, out / "commands.jsonl") as arm:
             ep = run_real_episode(cam, arm, pointer, planner, cfg.instruction, motion=cfg.motion, out_dir=out,
-                                  viz=cfg.viz, approve=None if cfg.dry_run or not cfg.confirm else
+                                  viz=cfg.viz, world=_world(cfg.obstacles),
+                                  approve=None if cfg.dry_run or not cfg.confirm else
                                   lambda **kw: _approve(out, cfg.safety, **kw))
     finally:
         cam.stop()
@@ -304,6 +314,8 @@ class RealTwinConfig:
     """write each episode's episode.mp4 (the twin's camera, 10 frames per simulated second)"""
     viz: Literal["none", "rerun"] = "none"
     """rerun: each episode's episode.rrd, as hiwe real run writes it (times: the twin's simulated seconds)"""
+    obstacles: bool = True
+    """give the planner obstacle points from the sensor-only world (the Piper's self-filter, the table plane)"""
     progress: bool = True
     pointer: PointerConfig = field(default_factory=lambda: PointerConfig(backend="oracle"))
     planner: PlannerConfig = field(default_factory=piper_planner)
@@ -330,11 +342,13 @@ def cmd_real_twin(cfg: RealTwinConfig) -> int:
     results = run_twin_eval(tasks, cfg.groups, cfg.episodes, cfg.output_dir,
                             (lambda: "oracle") if oracle else (lambda: make_pointer(cfg.pointer)),
                             make_planner_from_config(cfg.planner), progress=cfg.progress, motion=cfg.motion,
-                            safety=cfg.safety, T_base_camera=pose, video=cfg.video, viz=cfg.viz)
+                            safety=cfg.safety, T_base_camera=pose, video=cfg.video, viz=cfg.viz,
+                            world=_world(cfg.obstacles))
     results = [r for r in results if r["task"] in tasks]
     summary = summarize(results, cfg.groups)
     label = (f"twin: pointer {cfg.pointer.backend}{' (PRIVILEGED, twin masks)' if oracle else ''}, planner "
-             f"{cfg.planner.backend}{' (scripted)' if cfg.planner.backend == 'rules' else ''}, no obstacles, no HGM")
+             f"{cfg.planner.backend}{' (scripted)' if cfg.planner.backend == 'rules' else ''}, "
+             f"{'sensor-only world' if cfg.obstacles else 'no obstacles'}, no HGM")
     text = table(summary, label)
     out = Path(cfg.output_dir)
     (out / "summary.json").write_text(json.dumps({"label": label, "tasks": summary}, indent=1))

@@ -2,11 +2,12 @@
 
 The stages are HiWE's own (any pointer and planner backend); what differs from simulation is what they read: the
 camera's frame (RGB, depth, K and the calibrated pose, no segmentation), the arm's measured joints and gripper,
-and nothing else. The scene description has **no obstacle points** (the world model, which finds them from sensors
-in simulation, is not yet wired to the real cell) and no HGM refinement of grasps (the plan's grasp waypoints are
-executed as written). The motion is :func:`hiwe.real.execute.execute_plan`: every waypoint checked against the
-safety box and every joint command against the guard; with a :class:`~hiwe.real.dryrun.DryRunSDK` nothing moves and
-the command stream is written instead.
+and nothing else. With a :class:`~hiwe.real.world.RealWorld` the scene description has obstacle points (the
+simulation's sensor-only world model with the Piper's own model removing the arm from the cloud); there is no HGM
+refinement of grasps (the plan's grasp waypoints are executed as written) and no collision checking of the arm's
+paths. The motion is :func:`hiwe.real.execute.execute_plan`: every waypoint checked against the safety box and
+every joint command against the guard; with a :class:`~hiwe.real.dryrun.DryRunSDK` nothing moves and the command
+stream is written instead.
 
 Frames: the arm's base frame is the world frame (the calibration's ``T_base_camera`` is the frames' pose).
 """
@@ -57,13 +58,15 @@ class RealEpisode:
 
 def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, instruction: str, *,
                      motion: RealMotionConfig | None = None, out_dir: str | Path | None = None,
-                     viz: str = "none", approve: Callable[..., bool] | None = None) -> RealEpisode:
+                     viz: str = "none", approve: Callable[..., bool] | None = None,
+                     world: Any = None) -> RealEpisode:
     """Observe with ``camera``, point, lift, plan and execute on ``arm`` (see the module docstring).
 
     A :class:`~hiwe.errors.HiWEError` of any stage ends the episode with that stage recorded (nothing after it
     runs); ``out_dir`` gets ``real_episode.json`` and, with ``viz="rerun"``, ``episode.rrd``
     (:func:`record_real_episode`). ``approve(plan=, frame=, pointed=)``, when given, is asked before the arm
-    moves: False ends the episode in the motion stage (``NotApproved``) with nothing sent.
+    moves: False ends the episode in the motion stage (``NotApproved``) with nothing sent. ``world``: a
+    :class:`~hiwe.real.world.RealWorld` gives the planner obstacle points from the camera's depth (None: none).
     """
     ep = RealEpisode(instruction=instruction)
     products: dict[str, Any] = {}
@@ -88,7 +91,8 @@ def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, ins
         # the planner's workspace: the safety box down to the table (objects rest on it; the waypoints are checked
         # against the box itself before the arm moves)
         box = Workspace(low=(lo[0], lo[1], min(lo[2], 0.0)), high=arm.guard.limits.box_high)
-        scene = products["scene"] = lift_scene(obs, pointed, box, obstacles=False)
+        scene = products["scene"] = (lift_scene(obs, pointed, box, obstacles=False) if world is None
+                                     else world.describe(obs, pointed, box))
         lap("lift")
         plan = products["plan"] = planner.plan(scene, rng=np.random.default_rng(0))
         ep.plan_text = plan.raw_text

@@ -1,0 +1,83 @@
+"""The sensor-only world model on the real cell: the Piper's own model removes the arm from the camera's depth cloud,
+the table plane is fitted, and what is left besides the pointed objects becomes the planner's obstacle points.
+
+It is :class:`hiwe.world.model.SensorWorldModel` (the simulation's default world) with the Piper's robot model
+(:class:`PiperRobotModel`: the twin's arm and gripper alone, from the same DH table) in place of the Panda's. It
+reads what a real robot has: the frame's RGB-D, K and calibrated pose, the arm's measured joints and gripper
+opening; no masks. Frames: the arm's base frame, metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+
+from hiwe.real.kinematics import PiperKinematics
+from hiwe.real.twin_model import piper_xml
+from hiwe.types import ObjectPoints2D, Observation, SceneDescription, Workspace
+
+
+class PiperRobotModel:
+    """The Piper alone (no table, no scene), posed at its measured state, for the self-filter.
+
+    Attributes:
+        model, data: the robot-only MuJoCo model and its state.
+        arm_qpos: (6,) qpos addresses of the joints; ``finger_qpos`` (2,) of the fingers.
+    """
+
+    def __init__(self, kinematics: PiperKinematics | None = None) -> None:
+        kin = kinematics or PiperKinematics()
+        self.model = mujoco.MjModel.from_xml_string(
+            f'<mujoco model="piper"><compiler angle="radian" autolimits="true"/><worldbody>{piper_xml(kin)}'
+            "</worldbody></mujoco>")
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.arm_qpos = np.array([m.joint(f"joint{i}").qposadr[0] for i in range(1, 7)])
+        self.finger_qpos = np.array([m.joint(f"finger_joint_{s}").qposadr[0] for s in "lr"])
+        mujoco.mj_kinematics(m, self.data)
+
+    def set_state(self, q: np.ndarray, finger_width: float | None = None) -> None:
+        """Pose the model: ``q`` (6,) joints, radians; ``finger_width`` the opening, metres (None: unchanged)."""
+        self.data.qpos[self.arm_qpos] = np.asarray(q, dtype=float).reshape(6)
+        if finger_width is not None:
+            self.data.qpos[self.finger_qpos] = float(finger_width) / 2.0
+        mujoco.mj_kinematics(self.model, self.data)
+
+
+class RealWorld:
+    """The sensor world of the real cell (see the module docstring).
+
+    Args:
+        config: the world model's options (the simulation's ``--world.*``; ``obstacle_points`` per cluster).
+        kinematics: the arm's model.
+    """
+
+    def __init__(self, config=None, kinematics: PiperKinematics | None = None) -> None:
+        from hiwe.world.config import WorldModelConfig
+        from hiwe.world.model import SensorWorldModel
+
+        self.config = config or WorldModelConfig()
+        self.model = SensorWorldModel(self.config, robot_model=PiperRobotModel(kinematics))
+
+    def describe(self, obs: Observation, pointed: ObjectPoints2D, box: Workspace, seed: int = 0
+                 ) -> SceneDescription:
+        """The planner's scene: the pointed objects lifted, and the obstacle points the world model found.
+
+        Raises:
+            LiftingError: an object has no valid depth under its points.
+            PlaneNotFoundError: no table plane in the arm-free cloud.
+        """
+        from hiwe.geometry.lifting import lift_scene
+
+        scene = lift_scene(obs, pointed, box, obstacles=False)
+        perceived = self.model.build(obs, {o.name: o.points for o in scene.objects}, np.random.default_rng(seed))
+        return replace(scene, obstacles=perceived.obstacle_points(self.config.obstacle_points))
+
+    def close(self) -> None:
+        """Release the self-filter's renderers."""
+        self.model.close()
+
+
+__all__ = ["PiperRobotModel", "RealWorld"]
