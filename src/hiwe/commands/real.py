@@ -39,21 +39,31 @@ def piper_planner() -> PlannerConfig:
 
 @contextmanager
 def _arm(dry_run: bool, start_joints, safety: SafetyLimits, can: str, commands: Path | None = None):
-    """The connected arm: a virtual one (:class:`~hiwe.real.dryrun.DryRunSDK`; its command stream written to
-    ``commands`` on exit, when given) or the real one on ``can`` (disconnected on exit)."""
-    from hiwe.real.dryrun import DryRunSDK
-    from hiwe.real.piper import PiperArm
+    """The connected arm. A dry run's is the twin's (:class:`~hiwe.real.twin.TwinSDK`: every command recorded and
+    executed by the cell's twin, arm and table only, on its simulated clock, so nothing waits in real time; the
+    stream written to ``commands`` on exit, and any contact of the arm's links with the table reported); otherwise
+    the real one on ``can`` (disconnected on exit)."""
+    import numpy as np
 
-    sdk = DryRunSDK(list(start_joints)) if dry_run else None
-    arm = PiperArm(sdk, safety) if sdk is not None else PiperArm.open(can, limits=safety)
+    from hiwe.real.piper import PiperArm
+    from hiwe.real.twin import CellTwin, TwinSDK
+
+    twin = CellTwin(q0=np.asarray(start_joints, dtype=float)) if dry_run else None
+    sdk = TwinSDK(twin) if twin is not None else None
+    arm = (PiperArm(sdk, safety, clock=twin.clock, sleep=twin.sleep) if twin is not None
+           else PiperArm.open(can, limits=safety))
     arm.connect()
     try:
         yield arm
     finally:
-        if sdk is None:
+        if twin is None:
             arm.disconnect()
-        elif commands is not None:
-            sdk.write(commands)
+        else:
+            if commands is not None:
+                sdk.write(commands)
+            if twin.arm_contacts:
+                print(f"dry run: the arm's links touched the {', '.join(sorted(twin.arm_contacts))} in the twin")
+            twin.close()
 
 
 @dataclass(frozen=True)
