@@ -150,8 +150,8 @@ def cmd_real_record(cfg: RealRecordConfig) -> int:
 
 @dataclass(frozen=True)
 class RealRunConfig:
-    """One episode on the real cell: the camera's frame, the pointer, the sensor-only world, the planner and the arm (a
-    dry run by default). No HGM refinement and no path collision checks yet (docs/real-robot.md)."""
+    """One episode on the real cell: the camera's frame, the pointer, the sensor-only world, the planner, HGM and the
+    arm (a dry run by default). No collision checks of the arm's paths yet (docs/real-robot.md)."""
 
     instruction: str = ""
     """what to do"""
@@ -175,6 +175,8 @@ class RealRunConfig:
     """rerun: write episode.rrd (the frame, points, scene, plan and every command sent; hiwe view DIR opens it)"""
     obstacles: bool = True
     """give the planner obstacle points from the sensor-only world (the Piper's self-filter, the table plane)"""
+    hgm: bool = True
+    """refine each grasp with HGM on the sensor world's arm-free cloud (the Piper's gripper; needs --obstacles)"""
     pointer: PointerConfig = field(default_factory=PointerConfig)
     planner: PlannerConfig = field(default_factory=piper_planner)
     safety: SafetyLimits = field(default_factory=SafetyLimits)
@@ -207,6 +209,19 @@ def _world(obstacles: bool):
     return RealWorld() if obstacles else None
 
 
+def _hgm(hgm: bool, obstacles: bool):
+    """HGM with the Piper's gripper (:func:`hiwe.real.grasping.piper_hgm`), or None.
+
+    Raises:
+        ConfigError: HGM without the sensor world (its cloud).
+    """
+    from hiwe.real.grasping import piper_hgm
+
+    if hgm and not obstacles:
+        raise ConfigError("--hgm True needs --obstacles True (HGM reads the sensor world's arm-free cloud)")
+    return piper_hgm() if hgm else None
+
+
 def _approve(out: Path, safety: SafetyLimits, *, plan, frame, pointed) -> bool:
     """Show the plan (text; the points drawn on the frame in ``out/points.png``) and ask before the arm moves."""
     from hiwe.viz import draw_points
@@ -237,7 +252,7 @@ def cmd_real_run(cfg: RealRunConfig) -> int:
     try:
         with _arm(cfg.dry_run, cfg.start_joints, cfg.safety, cfg.can, out / "commands.jsonl") as arm:
             ep = run_real_episode(cam, arm, pointer, planner, cfg.instruction, motion=cfg.motion, out_dir=out,
-                                  viz=cfg.viz, world=_world(cfg.obstacles),
+                                  viz=cfg.viz, world=_world(cfg.obstacles), hgm=_hgm(cfg.hgm, cfg.obstacles),
                                   approve=None if cfg.dry_run or not cfg.confirm else
                                   lambda **kw: _approve(out, cfg.safety, **kw))
     finally:
@@ -326,6 +341,8 @@ class RealTwinConfig:
     """rerun: each episode's episode.rrd, as hiwe real run writes it (times: the twin's simulated seconds)"""
     obstacles: bool = True
     """give the planner obstacle points from the sensor-only world (the Piper's self-filter, the table plane)"""
+    hgm: bool = True
+    """refine each grasp with HGM on the sensor world's arm-free cloud (the Piper's gripper; needs --obstacles)"""
     progress: bool = True
     pointer: PointerConfig = field(default_factory=lambda: PointerConfig(backend="oracle"))
     planner: PlannerConfig = field(default_factory=piper_planner)
@@ -353,12 +370,12 @@ def cmd_real_twin(cfg: RealTwinConfig) -> int:
                             (lambda: "oracle") if oracle else (lambda: make_pointer(cfg.pointer)),
                             make_planner_from_config(cfg.planner), progress=cfg.progress, motion=cfg.motion,
                             safety=cfg.safety, T_base_camera=pose, video=cfg.video, viz=cfg.viz,
-                            world=_world(cfg.obstacles))
+                            world=_world(cfg.obstacles), hgm=_hgm(cfg.hgm, cfg.obstacles))
     results = [r for r in results if r["task"] in tasks]
     summary = summarize(results, cfg.groups)
     label = (f"twin: pointer {cfg.pointer.backend}{' (PRIVILEGED, twin masks)' if oracle else ''}, planner "
              f"{cfg.planner.backend}{' (scripted)' if cfg.planner.backend == 'rules' else ''}, "
-             f"{'sensor-only world' if cfg.obstacles else 'no obstacles'}, no HGM")
+             f"{'sensor-only world' if cfg.obstacles else 'no obstacles'}, {'HGM' if cfg.hgm else 'no HGM'}")
     text = table(summary, label)
     out = Path(cfg.output_dir)
     (out / "summary.json").write_text(json.dumps({"label": label, "tasks": summary}, indent=1))

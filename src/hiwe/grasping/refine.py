@@ -31,13 +31,13 @@ def grasp_steps(plan: Plan) -> list[int]:
 
 
 def _move_pregrasp(steps: list[PlanStep], i: int, planned: Waypoint, pose: np.ndarray,
-                   scene: SceneDescription) -> None:
+                   scene: SceneDescription, pregrasp_range: tuple[float, float] = PREGRASP_RANGE) -> None:
     """Put the last waypoint before ``steps[i]`` on the (4, 4) grasp ``pose``'s approach line (in place)."""
     R, p = pose[:3, :3], pose[:3, 3]
     for j in range(i - 1, -1, -1):
         prev = steps[j]
         if isinstance(prev, Waypoint):
-            d = float(np.clip(np.linalg.norm(prev.position - planned.position), *PREGRASP_RANGE))
+            d = float(np.clip(np.linalg.norm(prev.position - planned.position), *pregrasp_range))
             pre = p - R[:, 2] * d
             if scene.workspace.contains(pre):
                 steps[j] = replace(prev, position=pre, approach=R[:, 2].copy(), yaw_deg=yaw_of(R))
@@ -46,7 +46,7 @@ def _move_pregrasp(steps: list[PlanStep], i: int, planned: Waypoint, pose: np.nd
 
 def refine_plan(
     plan: Plan, scene: SceneDescription, cloud: PointCloud | None, hgm: HGM, rng: np.random.Generator | None,
-    results: list[HGMResult] | None = None,
+    results: list[HGMResult] | None = None, pregrasp_range: tuple[float, float] = PREGRASP_RANGE,
 ) -> tuple[Plan, list[Grasp]]:
     """Replace each ``grasp=<object>`` waypoint of ``plan`` (and its pre-grasp) by HGM's grasp on the object.
 
@@ -59,6 +59,8 @@ def refine_plan(
         rng: the episode's generator (HGM's candidate sampling draws from it, grasp by grasp in plan order).
         results: when given, each grasp's full :class:`~hiwe.grasping.hgm.HGMResult` is appended to it (the
             recording draws the candidates; the grasps are the same either way).
+        pregrasp_range: the pre-grasp's distance back along the refined grasp's approach is the planned one,
+            clipped to this (low, high), metres.
 
     Returns:
         (the refined plan, its ``raw_text`` kept; the grasps, one per grasp waypoint in plan order). A plan without
@@ -90,7 +92,7 @@ def refine_plan(
         grasps.append(g)
         R, p = g.pose[:3, :3], g.pose[:3, 3]
         steps[i] = replace(wp, position=p.copy(), approach=R[:, 2].copy(), yaw_deg=yaw_of(R))
-        _move_pregrasp(steps, i, wp, g.pose, scene)
+        _move_pregrasp(steps, i, wp, g.pose, scene, pregrasp_range)
     return Plan(tuple(steps), plan.raw_text), grasps
 
 

@@ -38,6 +38,7 @@ class RealEpisode:
         instruction: the instruction.
         pointer_answer: the pointer's answer text.
         plan_text: the planner's plan.
+        grasps: HGM's grasps (object, position m, approach, yaw degrees, width m), when HGM refined the plan.
         steps: the executed steps (kind, joint points, seconds).
         failure: ``{"stage", "error_type", "message"}`` of the error that ended it, or None.
         timings_s: stage -> wall seconds.
@@ -46,6 +47,7 @@ class RealEpisode:
     instruction: str
     pointer_answer: str = ""
     plan_text: str = ""
+    grasps: list[dict] = field(default_factory=list)
     steps: list[dict] = field(default_factory=list)
     failure: dict[str, str] | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
@@ -59,14 +61,16 @@ class RealEpisode:
 def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, instruction: str, *,
                      motion: RealMotionConfig | None = None, out_dir: str | Path | None = None,
                      viz: str = "none", approve: Callable[..., bool] | None = None,
-                     world: Any = None) -> RealEpisode:
+                     world: Any = None, hgm: Any = None) -> RealEpisode:
     """Observe with ``camera``, point, lift, plan and execute on ``arm`` (see the module docstring).
 
     A :class:`~hiwe.errors.HiWEError` of any stage ends the episode with that stage recorded (nothing after it
     runs); ``out_dir`` gets ``real_episode.json`` and, with ``viz="rerun"``, ``episode.rrd``
     (:func:`record_real_episode`). ``approve(plan=, frame=, pointed=)``, when given, is asked before the arm
     moves: False ends the episode in the motion stage (``NotApproved``) with nothing sent. ``world``: a
-    :class:`~hiwe.real.world.RealWorld` gives the planner obstacle points from the camera's depth (None: none).
+    :class:`~hiwe.real.world.RealWorld` gives the planner obstacle points from the camera's depth (None: none);
+    ``hgm`` (:func:`hiwe.real.grasping.piper_hgm`, with a ``world``) replaces each grasp waypoint by HGM's grasp on
+    the world's arm-free cloud, its pre-grasp within :data:`~hiwe.real.grasping.PIPER_PREGRASP_RANGE`.
     """
     ep = RealEpisode(instruction=instruction)
     products: dict[str, Any] = {}
@@ -97,6 +101,9 @@ def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, ins
         plan = products["plan"] = planner.plan(scene, rng=np.random.default_rng(0))
         ep.plan_text = plan.raw_text
         lap("plan")
+        if hgm is not None:
+            plan = products["plan"] = _refine(plan, scene, world, hgm, ep, products)
+            lap("grasp")
         if approve is not None and not approve(plan=plan, frame=frame, pointed=pointed):
             raise NotApprovedError("the operator did not approve the plan: nothing was sent")
         ep.steps = execute_plan(arm, plan, motion)
@@ -115,8 +122,36 @@ def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, ins
     return ep
 
 
+def _refine(plan: Any, scene: Any, world: Any, hgm: Any, ep: RealEpisode, products: dict) -> Any:
+    """The plan with HGM's grasps (see :func:`run_real_episode`); the grasps go into ``ep``, the HGM results into
+    ``products`` (the recording draws them).
+
+    Raises:
+        ConfigError: HGM without a world (no arm-free cloud).
+        GraspError: HGM found no grasp.
+    """
+    from hiwe.errors import ConfigError
+    from hiwe.grasping.refine import grasp_steps, refine_plan
+    from hiwe.real.grasping import PIPER_PREGRASP_RANGE
+
+    if not grasp_steps(plan):
+        return plan
+    if world is None or world.cloud is None:
+        raise ConfigError("HGM on the real cell needs the sensor world's arm-free cloud (obstacles on)")
+    results: list = []
+    plan, grasps = refine_plan(plan, scene, world.cloud, hgm, np.random.default_rng(0), results,
+                               pregrasp_range=PIPER_PREGRASP_RANGE)
+    products["hgm_results"] = results
+    from hiwe.geometry.rotations import yaw_of
+
+    ep.grasps = [{"object": g.object_name, "position": np.round(g.pose[:3, 3], 4).tolist(),
+                  "approach": np.round(g.pose[:3, 2], 4).tolist(), "yaw_deg": round(float(yaw_of(g.pose[:3, :3])), 2),
+                  "width": round(float(g.width), 4)} for g in grasps]
+    return plan
+
+
 def record_real_episode(path: str | Path, ep: RealEpisode, arm: PiperArm, *, frame: Any = None, pointed: Any = None,
-                        scene: Any = None, plan: Any = None) -> Path:
+                        scene: Any = None, plan: Any = None, hgm_results: list | None = None) -> Path:
     """A Rerun recording of a real-cell episode (the entities of :mod:`hiwe.recording`, the real arm's subset):
     at 0 s the camera (pose, pinhole, RGB, depth), the pointer's points, the lifted objects, the plan; then every
     joint command the arm sent, at its time on the arm's clock since the first command (TCP, link origins by the
@@ -133,6 +168,8 @@ def record_real_episode(path: str | Path, ep: RealEpisode, arm: PiperArm, *, fra
         rec.rec.log("log", rec.rr.TextLog(f"pointer ({pointed.camera}): {pointed.raw_text}"))
     if scene is not None:
         rec.log_scene(scene)
+    for i, h in enumerate(hgm_results or []):
+        rec.log_hgm(i, h)
     if plan is not None:
         rec.log_plan("planned", plan)
         rec.rec.log("log", rec.rr.TextLog(f"plan:\n{plan.raw_text}"))

@@ -43,12 +43,14 @@ def episode_seed(group: int, episode: int) -> int:
 def run_twin_episode(task_name: str, seed: int, pointer: Any, planner: Any, *,
                      motion: RealMotionConfig | None = None, safety: SafetyLimits | None = None,
                      T_base_camera: np.ndarray | None = None, out_dir: str | Path | None = None,
-                     video: bool = False, viz: str = "none", world: Any = None, settle_s: float = 1.0) -> dict:
+                     video: bool = False, viz: str = "none", world: Any = None, hgm: Any = None,
+                     settle_s: float = 1.0) -> dict:
     """One twin episode (see the module docstring).
 
     Args:
         pointer: a pointer, or ``"oracle"`` for :class:`~hiwe.real.twin.TwinOraclePointer` (PRIVILEGED).
         world: a :class:`~hiwe.real.world.RealWorld` (the planner's obstacle points from the frame), or None.
+        hgm: :func:`hiwe.real.grasping.piper_hgm` (HGM's grasps on the world's cloud, with a world), or None.
         out_dir: gets ``real_episode.json``, ``commands.jsonl``, ``frames/`` (the camera's first frame, for
             ``--camera replay:DIR``), with ``video`` ``episode.mp4`` (10 frames per simulated second), with
             ``viz="rerun"`` ``episode.rrd``.
@@ -80,7 +82,7 @@ def run_twin_episode(task_name: str, seed: int, pointer: Any, planner: Any, *,
             twin.frame_hooks.append(grab)
         p = TwinOraclePointer(twin, task.relevant) if pointer == "oracle" else pointer
         ep = run_real_episode(TwinCamera(twin), arm, p, planner, task.instruction, motion=motion, out_dir=out_dir,
-                              viz=viz, world=world)
+                              viz=viz, world=world, hgm=hgm)
         twin.settle(settle_s)
         ok, reason = twin.check()
         failure = ep.failure

@@ -143,7 +143,7 @@ def sort_object(rng: np.random.Generator) -> TwinTask:
     sides = rng.permutation([-1.0, 1.0])
     parts = []
     for (name, rgba), s in zip(colours.items(), sides):
-        x, y = rng.uniform(0.29, 0.31), s * rng.uniform(0.10, 0.12)
+        x, y = rng.uniform(0.30, 0.32), s * rng.uniform(0.10, 0.12)
         walls = [("0 0 0.003", "0.055 0.055 0.003"), ("0.052 0 0.015", "0.003 0.055 0.015"),
                  ("-0.052 0 0.015", "0.003 0.055 0.015"), ("0 0.052 0.015", "0.055 0.003 0.015"),
                  ("0 -0.052 0.015", "0.055 0.003 0.015")]
@@ -152,7 +152,7 @@ def sort_object(rng: np.random.Generator) -> TwinTask:
         parts.append(f'<body name="{name}_bin" pos="{x:.4f} {y:.4f} 0">\n{geoms}\n</body>')
     ys = rng.permutation([rng.uniform(-0.10, -0.04), rng.uniform(0.04, 0.10)])
     for (name, rgba), y in zip(colours.items(), ys):
-        parts.append(f'<body name="{name}_block" pos="{rng.uniform(0.19, 0.22):.4f} {y:.4f} 0.02" '
+        parts.append(f'<body name="{name}_block" pos="{rng.uniform(0.17, 0.20):.4f} {y:.4f} 0.02" '
                      f'quat="{_yaw_quat(rng.uniform(-0.5, 0.5))}">\n  <freejoint/>\n'
                      f'  <geom type="box" size="0.02 0.02 0.02" mass="0.05" rgba="{rgba}" {SCENE_CONTACT}/>\n</body>')
 

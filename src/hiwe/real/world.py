@@ -60,10 +60,12 @@ class RealWorld:
 
         self.config = config or WorldModelConfig()
         self.model = SensorWorldModel(self.config, robot_model=PiperRobotModel(kinematics))
+        self.cloud = None  # the arm-free fused cloud of the last describe (HGM's cloud)
 
     def describe(self, obs: Observation, pointed: ObjectPoints2D, box: Workspace, seed: int = 0
                  ) -> SceneDescription:
-        """The planner's scene: the pointed objects lifted, and the obstacle points the world model found.
+        """The planner's scene: the pointed objects lifted, and the obstacle points the world model found (its
+        arm-free cloud is kept as :attr:`cloud`).
 
         Raises:
             LiftingError: an object has no valid depth under its points.
@@ -73,6 +75,7 @@ class RealWorld:
 
         scene = lift_scene(obs, pointed, box, obstacles=False)
         perceived = self.model.build(obs, {o.name: o.points for o in scene.objects}, np.random.default_rng(seed))
+        self.cloud = perceived.cloud
         return replace(scene, obstacles=perceived.obstacle_points(self.config.obstacle_points))
 
     def close(self) -> None:
