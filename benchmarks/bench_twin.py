@@ -34,10 +34,13 @@ def main() -> None:
     ap.add_argument("--pointer", default="oracle")
     ap.add_argument("--output_dir", default="outputs/bench_twin")
     ap.add_argument("--write", default="")
+    ap.add_argument("--section", default="real_twin", help="the BENCHMARKS.md section written")
+    ap.add_argument("--extra", nargs=argparse.REMAINDER, default=[],
+                    help="more hiwe real twin options (an ablation: --extra --hgm False)")
     args = ap.parse_args()
     t0 = time.perf_counter()
     rc = hiwe(["real", "twin", "--groups", str(args.groups), "--episodes", str(args.episodes), "--output_dir",
-               args.output_dir, "--pointer.backend", args.pointer])
+               args.output_dir, "--pointer.backend", args.pointer, *args.extra])
     if rc != 0:
         raise SystemExit(rc)
     wall = time.perf_counter() - t0
@@ -48,16 +51,20 @@ def main() -> None:
     ep_wall = np.array([r.get("wall_s", np.nan) for r in results], dtype=float)
     contacts = sum(1 for r in results if r.get("arm_contacts"))
     body = "\n".join([
-        "## The real cell's four tasks on its MuJoCo twin (`benchmarks/bench_twin.py`, `hiwe real twin`)",
+        "## The real cell's four tasks on its MuJoCo twin (`benchmarks/bench_twin.py`, `hiwe real twin`)"
+        + (f": {' '.join(args.extra)}" if args.extra else ""),
         "",
         f"Command: `python benchmarks/bench_twin.py --groups {args.groups} --episodes {args.episodes} --pointer "
-        f"{args.pointer} --write BENCHMARKS.md` (commit {git_rev()}). Machine: {machine()}.",
+        f"{args.pointer} --write BENCHMARKS.md"
+        + (f" --section {args.section} --extra {' '.join(args.extra)}" if args.extra else "")
+        + f"` (commit {git_rev()}). Machine: {machine()}.",
         f"{len(results)} episodes ({args.groups} trial groups x {args.episodes} episodes per task, seeds 1000 g + e, "
         "object poses drawn per seed). Each episode is `hiwe real run`'s dry run on the twin's 640 x 480 camera "
         "frame: pointer, lifting, the sensor-only world (the Piper's own model removes the arm from the depth cloud; "
-        "the table plane; the obstacle points), the rules planner at the Piper's heights, the Piper's IK and every "
-        "command through the safety guard; the twin executes the command stream (a kinematic arm, a gripper that "
-        "holds what both fingers touch, objects under MuJoCo physics) and the task's check judges the settled scene.",
+        "the table plane; the obstacle points), the rules planner at the Piper's heights, HGM on the arm-free cloud "
+        "(unless `--hgm False`), the Piper's IK and every command through the safety guard; the twin executes the "
+        "command stream (a kinematic arm, a gripper that holds what both fingers touch, objects under MuJoCo "
+        "physics) and the task's check judges the settled scene.",
         "",
         table(summary, label),
         "",
@@ -68,7 +75,7 @@ def main() -> None:
     ])
     print(body)
     if args.write:
-        write_section(args.write, "real_twin", body)
+        write_section(args.write, args.section, body)
 
 
 if __name__ == "__main__":

@@ -78,7 +78,10 @@ class OpenDrawerSkill:
     """Grasp the drawer's handle from above and pull it straight out along the drawer's axis.
 
     The axis is horizontal and perpendicular to the handle's long side (the handle's points' principal direction),
-    pointing away from the drawer's own points (else toward the robot); the pull is ``pull`` metres, linear.
+    pointing away from the drawer's own points (else toward the robot); the pull is ``pull`` metres, linear. No
+    ``grasp=``: the pinch is planned across the handle's bar for the pull along the drawer's axis, and HGM's box
+    model (the fingers swept fully open) leaves no room between a handle and the drawer's front, which the open
+    fingers straddle with a few millimetres to spare.
     """
 
     VERBS = frozenset({"open", "pull"})
@@ -118,8 +121,7 @@ class OpenDrawerSkill:
             f"# pull {self.pull:.2f} m along ({out[0]:.2f}, {out[1]:.2f}), across the handle's long side",
             "open",
             move_line(np.r_[xy, z + planner.pregrasp_height], approach="down", yaw=yaw, note="above the handle"),
-            move_line(np.r_[xy, z], approach="down", yaw=yaw, linear=True, grasp=handle.name,
-                      note="fingers around the handle"),
+            move_line(np.r_[xy, z], approach="down", yaw=yaw, linear=True, note="fingers around the handle"),
             "close",
             move_line(np.r_[end, z], linear=True, note="pull the drawer out"),
             "open",
