@@ -48,9 +48,10 @@ PANDA_RULES = ["--planner.rules.pregrasp_height", "0.10", "--planner.rules.lift_
                "--planner.rules.retreat_height", "0.10", "--planner.rules.push_tilt_deg", "45"]
 
 
-#: The replayed frame here is the simulation's (a Panda at 1.5 m, 256 px), not a Piper cell's: the plans are executed
-#: as written. HGM on the real cell is tested on the twin's frames (test_real_grasping.py).
-NO_HGM = ["--hgm", "False"]
+#: The replayed frame here is the simulation's (a Panda standing where the Piper's base is, seen from 1.5 m at 256 px),
+#: not a Piper cell's: without the sensor world (the Panda would be an obstacle around the Piper's base) and HGM the
+#: plans are executed as written. Both are tested on the twin's frames (test_real_world.py, test_real_grasping.py).
+SIM_FRAME = ["--hgm", "False", "--obstacles", "False"]
 
 
 def _replayed_scene(tmp_path):
@@ -73,7 +74,7 @@ def test_a_real_run_on_replayed_frames_produces_a_guarded_command_stream(tmp_pat
     frames = _replayed_scene(tmp_path)
     out = tmp_path / "run"
     rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", instruction, "--output_dir", str(out),
-               "--viz", "rerun", *NO_HGM])
+               "--viz", "rerun", *SIM_FRAME])
     assert rc == 0, capsys.readouterr().out
     ep = json.loads((out / "real_episode.json").read_text())
     assert ep["failure"] is None and ep["pointer_answer"].startswith("{") and "block" in ep["pointer_answer"]
@@ -99,7 +100,7 @@ def test_an_unreachable_plan_fails_before_any_motion(tmp_path):
     frames = _replayed_scene(tmp_path)
     out = tmp_path / "run"
     rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", "put the block on the target",
-               "--output_dir", str(out), *PANDA_RULES, *NO_HGM])  # out of the Piper's reach
+               "--output_dir", str(out), *PANDA_RULES, *SIM_FRAME])  # out of the Piper's reach
     assert rc == 1
     ep = json.loads((out / "real_episode.json").read_text())
     assert ep["failure"]["stage"] == "motion" and ep["failure"]["error_type"] == "IKError"
@@ -129,7 +130,7 @@ def test_the_real_arm_moves_only_after_the_operator_approves_the_plan(tmp_path, 
     monkeypatch.setattr("time.sleep", lambda s: None)
     out = tmp_path / "run"
     rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", "put the block on the target",
-               "--output_dir", str(out), "--dry_run", "False", "--cell", "", *NO_HGM])
+               "--output_dir", str(out), "--dry_run", "False", "--cell", "", *SIM_FRAME])
     text = capsys.readouterr()
     assert "Move the arm? [y/N]" in text.out and (out / "points.png").exists()
     joint_calls = [c for c in sdk.calls if c[0] == "JointCtrl"]

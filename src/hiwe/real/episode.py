@@ -3,11 +3,11 @@
 The stages are HiWE's own (any pointer and planner backend); what differs from simulation is what they read: the
 camera's frame (RGB, depth, K and the calibrated pose, no segmentation), the arm's measured joints and gripper,
 and nothing else. With a :class:`~hiwe.real.world.RealWorld` the scene description has obstacle points (the
-simulation's sensor-only world model with the Piper's own model removing the arm from the cloud); there is no HGM
-refinement of grasps (the plan's grasp waypoints are executed as written) and no collision checking of the arm's
-paths. The motion is :func:`hiwe.real.execute.execute_plan`: every waypoint checked against the safety box and
-every joint command against the guard; with a :class:`~hiwe.real.dryrun.DryRunSDK` nothing moves and the command
-stream is written instead.
+simulation's sensor-only world model with the Piper's own model removing the arm from the cloud), HGM can refine
+the plan's grasps on its cloud, and the arm's paths are checked against its obstacle clusters
+(:mod:`hiwe.real.collision`; refused, not re-planned). The motion is :func:`hiwe.real.execute.execute_plan`: every
+waypoint checked against the safety box and every joint command against the guard; with a
+:class:`~hiwe.real.dryrun.DryRunSDK` nothing moves and the command stream is written instead.
 
 Frames: the arm's base frame is the world frame (the calibration's ``T_base_camera`` is the frames' pose).
 """
@@ -106,7 +106,8 @@ def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, ins
             lap("grasp")
         if approve is not None and not approve(plan=plan, frame=frame, pointed=pointed):
             raise NotApprovedError("the operator did not approve the plan: nothing was sent")
-        ep.steps = execute_plan(arm, plan, motion)
+        checker = world.path_checker(arm.kin) if world is not None else None
+        ep.steps = execute_plan(arm, plan, motion, checker=checker)
         lap("motion")
     except HiWEError as e:
         f = failure_from_exception(e)

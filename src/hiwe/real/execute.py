@@ -6,8 +6,9 @@ interpolated into joint steps (straight in joint space, or in Cartesian space fo
 path point checked (:meth:`hiwe.real.piper.PiperArm.check_path`). Only then are the paths streamed, at a rate that
 keeps the joints under ``speed_fraction`` of the speed limit. A plan with one bad waypoint sends nothing.
 
-There is no collision checking against the scene here (the planner's obstacles are not yet modelled for the real
-cell): the safety box, the joint limits and the speed limits are what bound the arm.
+With a :class:`~hiwe.real.collision.PathChecker` (the sensor world's obstacle clusters) every path point's links are
+checked against the scene before anything is sent; the paths are not re-planned around obstacles (a colliding plan
+is refused). The safety box, the joint limits and the speed limits bound the arm in any case.
 
 Orientation: a waypoint's ``approach`` and ``yaw_deg`` give the TCP rotation of
 :func:`hiwe.geometry.rotations.gripper_rotation` (columns: finger-closing axis, y, approach); the Piper's TCP frame
@@ -185,12 +186,14 @@ def _distance(kin, wp: Waypoint, R: np.ndarray, q: np.ndarray) -> float:
         return float("inf")
 
 
-def execute_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None) -> list[dict]:
+def execute_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None, *, checker=None) -> list[dict]:
     """Run ``plan`` on ``arm`` (see the module docstring); returns one record per step (kind, points, seconds).
+    ``checker`` (a :class:`~hiwe.real.collision.PathChecker`) checks every path point against the scene first.
 
     Raises:
         SafetyError: the plan, or a point of it, is refused; nothing is sent when this happens before the motion.
         IKError: a waypoint is unreachable (nothing is sent).
+        MotionPlanningError: a path point brings an arm link into the scene (nothing is sent).
     """
     cfg = cfg or RealMotionConfig()
     lim = arm.guard.limits
@@ -200,6 +203,8 @@ def execute_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None)
     paths = [s for s in steps if not isinstance(s, GripperCommand)]
     if paths:
         arm.check_path(np.concatenate(paths))
+        if checker is not None:
+            checker.check(np.concatenate(paths))
     dt = cfg.step_rad / (cfg.speed_fraction * lim.max_joint_speed_rad_s)
     records = []
     for s in steps:

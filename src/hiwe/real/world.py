@@ -61,22 +61,32 @@ class RealWorld:
         self.config = config or WorldModelConfig()
         self.model = SensorWorldModel(self.config, robot_model=PiperRobotModel(kinematics))
         self.cloud = None  # the arm-free fused cloud of the last describe (HGM's cloud)
+        self.obstacles = np.zeros((0, 3))  # every point of its obstacle clusters (the paths' collision check)
 
     def describe(self, obs: Observation, pointed: ObjectPoints2D, box: Workspace, seed: int = 0
                  ) -> SceneDescription:
         """The planner's scene: the pointed objects lifted, and the obstacle points the world model found (its
-        arm-free cloud is kept as :attr:`cloud`).
+        arm-free cloud is kept as :attr:`cloud`, all its obstacle clusters' points as :attr:`obstacles`).
 
         Raises:
             LiftingError: an object has no valid depth under its points.
             PlaneNotFoundError: no table plane in the arm-free cloud.
         """
         from hiwe.geometry.lifting import lift_scene
+        from hiwe.world.model import MIN_CLUSTER
 
         scene = lift_scene(obs, pointed, box, obstacles=False)
         perceived = self.model.build(obs, {o.name: o.points for o in scene.objects}, np.random.default_rng(seed))
         self.cloud = perceived.cloud
+        clusters = [c.points for c in perceived.scene.obstacle_clusters.values() if len(c) >= MIN_CLUSTER]
+        self.obstacles = np.concatenate(clusters) if clusters else np.zeros((0, 3))
         return replace(scene, obstacles=perceived.obstacle_points(self.config.obstacle_points))
+
+    def path_checker(self, kinematics: PiperKinematics | None = None, clearance: float = 0.01):
+        """A :class:`~hiwe.real.collision.PathChecker` of the arm's paths against the last :attr:`obstacles`."""
+        from hiwe.real.collision import PathChecker
+
+        return PathChecker(self.obstacles, kinematics, clearance)
 
     def close(self) -> None:
         """Release the self-filter's renderers."""

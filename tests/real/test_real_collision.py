@@ -1,0 +1,74 @@
+"""Scene collision checks of the real arm's paths: an obstacle on the way refuses the plan before any command."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_piper import READY, Clock
+
+from hiwe.errors import MotionPlanningError
+from hiwe.planning.protocol import parse_plan
+from hiwe.real.collision import SEGMENT_RADII, PathChecker
+from hiwe.real.dryrun import DryRunSDK
+from hiwe.real.execute import execute_plan
+from hiwe.real.kinematics import PiperKinematics
+from hiwe.real.piper import PiperArm
+from hiwe.types import Workspace
+
+PLAN = """open
+move 0.30 0.15 0.10 approach=down yaw=0
+move 0.30 -0.15 0.10 approach=down yaw=0"""
+
+
+def _cube(center, half=0.02, step=0.005) -> np.ndarray:
+    g = np.arange(-half, half + 1e-9, step)
+    return np.array([(x, y, z) for x in g for y in g for z in g]) + np.asarray(center, dtype=float)
+
+
+def _arm() -> tuple[PiperArm, DryRunSDK]:
+    sdk, clock = DryRunSDK(READY), Clock()
+    arm = PiperArm(sdk, clock=clock, sleep=clock.sleep)
+    arm.connect()
+    return arm, sdk
+
+
+def test_a_point_on_a_link_collides_and_one_beyond_its_radius_and_clearance_does_not():
+    kin = PiperKinematics()
+    q = np.array(READY)
+    F = kin.frames(q)
+    a, b = F[1][:3, 3], F[2][:3, 3]  # the upper arm: frame 2 -> frame 3 (segment 3)
+    mid = (a + b) / 2
+    side = np.cross(b - a, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    r = SEGMENT_RADII[2]
+    assert PathChecker(np.array([mid + side * (r + 0.005)]), clearance=0.01).collision(q)[0] == 3
+    assert PathChecker(np.array([mid + side * (r + 0.015)]), clearance=0.01).collision(q) is None
+    assert PathChecker(np.zeros((0, 3))).collision(q) is None
+
+
+def test_an_obstacle_on_the_sweep_refuses_the_plan_and_nothing_is_sent():
+    arm, sdk = _arm()
+    plan = parse_plan(PLAN, Workspace())
+    # where the forearm passes on its way across (the straight joint path's midpoint)
+    kin = arm.kin
+    q_mid = (kin.ik(_down(0.30, 0.15, 0.10), np.array(READY)) + kin.ik(_down(0.30, -0.15, 0.10), np.array(READY))) / 2
+    F = kin.frames(q_mid)
+    wall = _cube((F[2][:3, 3] + F[3][:3, 3]) / 2)
+    with pytest.raises(MotionPlanningError, match="comes"):
+        execute_plan(arm, plan, checker=PathChecker(wall))
+    assert not [c for c in sdk.commands if c["call"] in ("JointCtrl", "GripperCtrl")][1:]  # only the connect's enable
+
+
+def test_an_obstacle_away_from_the_path_lets_the_plan_run():
+    arm, sdk = _arm()
+    records = execute_plan(arm, parse_plan(PLAN, Workspace()), checker=PathChecker(_cube((0.3, -0.4, 0.02))))
+    assert [r["kind"] for r in records] == ["open", "move", "move"]
+    assert len([c for c in sdk.commands if c["call"] == "JointCtrl"]) > 10
+
+
+def _down(x: float, y: float, z: float) -> np.ndarray:
+    from hiwe.geometry.rotations import gripper_rotation
+
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = gripper_rotation(np.array([0.0, 0.0, -1.0]), 0.0), (x, y, z)
+    return T
