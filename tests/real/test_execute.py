@@ -69,3 +69,45 @@ def test_a_plan_with_a_waypoint_outside_the_box_sends_nothing(bad):
     with pytest.raises(SafetyError):
         execute_plan(arm, plan)
     assert len(sdk.commands) == before  # not even the gripper opened
+
+
+def test_every_check_runs_before_the_first_command(tmp_path):
+    from hiwe.real.execute import prepare_plan
+
+    sdk = DryRunSDK(READY)
+    arm = _arm(sdk)
+    sent = len(sdk.commands)
+    with pytest.raises(SafetyError, match="effort"):  # the close comes after two moves: refused before them
+        prepare_plan(arm, parse_plan(PICK, Workspace()), RealMotionConfig(effort=2.5))
+    assert len(sdk.commands) == sent
+
+
+def test_the_operator_is_asked_only_about_a_plan_that_passed_every_check():
+    from hiwe.real.episode import run_real_episode
+    from hiwe.types import CameraFrame, ObjectPoints2D
+
+    class Camera:
+        def read(self):
+            depth = np.full((48, 64), 0.5, dtype=np.float32)
+            T = np.eye(4)
+            T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking straight down from 0.5 m
+            T[:3, 3] = (0.3, 0.0, 0.5)
+            return CameraFrame(name="cam", rgb=np.zeros((48, 64, 3), dtype=np.uint8), depth=depth,
+                               K=np.array([[50.0, 0, 31.5], [0, 50.0, 23.5], [0, 0, 1]]), T_world_camera=T)
+
+    class Pointer:
+        def point(self, frame, instruction):
+            pts = {"block": np.array([[30.0, 22.0], [33.0, 22.0], [31.0, 25.0]])}
+            return ObjectPoints2D(camera="cam", points=pts, raw_text="{block: (30, 22), (33, 22), (31, 25)}")
+
+    class Planner:  # a waypoint the Piper cannot reach pointing down
+        def plan(self, scene, rng=None):
+            return parse_plan("open\nmove 0.30 0.0 0.30 approach=down yaw=0", Workspace())
+
+    asked = []
+    sdk = DryRunSDK(READY)
+    arm = _arm(sdk)
+    ep = run_real_episode(Camera(), arm, Pointer(), Planner(), "pick up the block",
+                          approve=lambda **kw: asked.append(kw) or True)
+    assert ep.failure["error_type"] == "IKError" and asked == []
+    assert not [c for c in sdk.commands if c["call"] == "JointCtrl"]

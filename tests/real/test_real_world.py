@@ -63,3 +63,18 @@ def test_obstacles_come_from_the_scene_and_never_from_the_arm():
     assert np.max(np.linalg.norm(obstacles[:, :2] - cab[:2], axis=1)) < 0.2
     world.close()
     twin.close()
+
+
+def test_the_links_collision_cloud_holds_the_pointed_objects_too():
+    task = twin_task("sort_object", 0)
+    twin = CellTwin(task)
+    obs = _observation(twin, task.instruction)
+    pointed = TwinOraclePointer(twin, task.relevant).point(obs.cameras["realsense"], task.instruction)
+    world = RealWorld()
+    world.describe(obs, pointed, BOX)
+    assert len(world.obstacles) > 100 and world.obstacles[:, 2].min() > 0.005  # no table
+    for bin_ in ("red_bin", "blue_bin"):  # the bins' walls, which the arm must not hit, are in it
+        near = np.linalg.norm(world.obstacles[:, :2] - twin.body_pos(bin_)[:2], axis=1) < 0.07
+        assert near.sum() > 20
+    world.close()
+    twin.close()

@@ -23,10 +23,11 @@ from hiwe.errors import ConfigError
 from hiwe.perception.config import PointerConfig
 from hiwe.planning.config import PlannerConfig, RulesPlannerConfig
 from hiwe.real.execute import RealMotionConfig
+from hiwe.real.kinematics import READY_JOINTS
 from hiwe.real.safety import SafetyLimits
 
 #: Joints (radians) of the dry run's virtual arm at the start: the TCP about (0.33, 0, 0.34) m.
-READY = (0.0, 1.0, -1.0, 0.0, 0.5, 0.0)
+READY = READY_JOINTS
 
 
 def piper_planner() -> PlannerConfig:
@@ -52,8 +53,8 @@ def _arm(dry_run: bool, start_joints, safety: SafetyLimits, can: str, commands: 
     sdk = TwinSDK(twin) if twin is not None else None
     arm = (PiperArm(sdk, safety, clock=twin.clock, sleep=twin.sleep) if twin is not None
            else PiperArm.open(can, limits=safety))
-    arm.connect()
     try:
+        arm.connect()
         yield arm
     finally:
         if twin is None:
@@ -89,7 +90,7 @@ class RealExecuteConfig:
 def cmd_real_execute(cfg: RealExecuteConfig) -> int:
     """``hiwe real execute``: 0 when the plan ran, 2 when it was refused (nothing sent) or bad."""
     from hiwe.planning.protocol import parse_plan
-    from hiwe.real.execute import execute_plan
+    from hiwe.real.execute import prepare_plan, send_plan
     from hiwe.types import Workspace
 
     if not cfg.plan or not Path(cfg.plan).is_file():
@@ -99,14 +100,11 @@ def cmd_real_execute(cfg: RealExecuteConfig) -> int:
     out = Path(cfg.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     with _arm(cfg.dry_run, cfg.start_joints, cfg.safety, cfg.can, out / "commands.jsonl") as arm:
-        if not cfg.dry_run and cfg.confirm:
-            print(plan.raw_text)
-            print(f"safety box {list(cfg.safety.box_low)} .. {list(cfg.safety.box_high)} m; "
-                  f"speed <= {cfg.safety.max_joint_speed_rad_s} rad/s. Move the arm? [y/N] ", end="", flush=True)
-            if sys.stdin.readline().strip().lower() != "y":
-                print("not moved")
-                return 1
-        records = execute_plan(arm, plan, cfg.motion)
+        steps = prepare_plan(arm, plan, cfg.motion)  # every check before the question, and before any command
+        if not cfg.dry_run and cfg.confirm and not _ask(plan, cfg.safety):
+            print("not moved")
+            return 1
+        records = send_plan(arm, steps, cfg.motion)
     (out / "execute.json").write_text(json.dumps({"plan": cfg.plan, "dry_run": cfg.dry_run, "steps": records},
                                                  indent=1))
     sent = sum(r.get("points", 0) for r in records)
@@ -150,8 +148,8 @@ def cmd_real_record(cfg: RealRecordConfig) -> int:
 
 @dataclass(frozen=True)
 class RealRunConfig:
-    """One episode on the real cell: the camera's frame, the pointer, the sensor-only world, the planner, HGM and the
-    arm (a dry run by default). No collision checks of the arm's paths yet (docs/real-robot.md)."""
+    """One episode on the real cell: the camera's frame, the pointer, the sensor-only world, the planner, HGM, the
+    arm's paths checked against the world, then the arm (a dry run by default; docs/real-robot.md)."""
 
     instruction: str = ""
     """what to do"""
@@ -170,7 +168,7 @@ class RealRunConfig:
     start_joints: tuple[float, float, float, float, float, float] = READY
     """the dry run's start joints, radians"""
     output_dir: str = "outputs/real/run"
-    """real_episode.json and (dry run) commands.jsonl"""
+    """real_episode.json, (dry run) commands.jsonl, (--viz rerun) episode.rrd, (--confirm) points.png"""
     viz: Literal["none", "rerun"] = "none"
     """rerun: write episode.rrd (the frame, points, scene, plan and every command sent; hiwe view DIR opens it)"""
     obstacles: bool = True
@@ -222,17 +220,28 @@ def _hgm(hgm: bool, obstacles: bool):
     return piper_hgm() if hgm else None
 
 
-def _approve(out: Path, safety: SafetyLimits, *, plan, frame, pointed) -> bool:
-    """Show the plan (text; the points drawn on the frame in ``out/points.png``) and ask before the arm moves."""
+def _ask(plan, safety: SafetyLimits) -> bool:
+    """Print the plan that will be sent (as the protocol's text, refined grasps included) and the limits; True when
+    the operator answers "y"."""
+    from hiwe.planning.protocol.write import plan_to_text
+
+    print(plan_to_text(plan, decimals=3))
+    print(f"safety box {list(safety.box_low)} .. {list(safety.box_high)} m; speed <= {safety.max_joint_speed_rad_s} "
+          f"rad/s. Move the arm? [y/N] ", end="", flush=True)
+    return sys.stdin.readline().strip().lower() == "y"
+
+
+def _approve(out: Path, safety: SafetyLimits, *, plan, frame, pointed, grasps) -> bool:
+    """Show the pointer's points (drawn on the frame in ``out/points.png``), HGM's grasps and the plan that will be
+    sent, and ask before the arm moves."""
     from hiwe.viz import draw_points
 
     out.mkdir(parents=True, exist_ok=True)
     draw_points(frame, pointed).save(out / "points.png")
     print(f"pointer: {pointed.raw_text}  (drawn: {out / 'points.png'})")
-    print(plan.raw_text)
-    print(f"safety box {list(safety.box_low)} .. {list(safety.box_high)} m; speed <= {safety.max_joint_speed_rad_s} "
-          f"rad/s. Move the arm? [y/N] ", end="", flush=True)
-    return sys.stdin.readline().strip().lower() == "y"
+    for g in grasps:
+        print(f"HGM grasp of {g['object']!r}: at {g['position']} m, approach {g['approach']}, width {g['width']} m")
+    return _ask(plan, safety)
 
 
 def cmd_real_run(cfg: RealRunConfig) -> int:
@@ -247,16 +256,22 @@ def cmd_real_run(cfg: RealRunConfig) -> int:
         raise ConfigError("--pointer.backend oracle reads the simulator's masks: the real cell has none; use lite, "
                           "qwen or openai")
     pointer, planner = make_pointer(cfg.pointer), make_planner_from_config(cfg.planner)
+    hgm = _hgm(cfg.hgm, cfg.obstacles)  # options checked before the camera starts and the arm connects
+    world = _world(cfg.obstacles)
     out = Path(cfg.output_dir)
-    cam = _camera(cfg.camera, cfg.serial, cfg.cell, need_pose=not cfg.dry_run)
+    cam = None
     try:
+        cam = _camera(cfg.camera, cfg.serial, cfg.cell, need_pose=not cfg.dry_run)
         with _arm(cfg.dry_run, cfg.start_joints, cfg.safety, cfg.can, out / "commands.jsonl") as arm:
             ep = run_real_episode(cam, arm, pointer, planner, cfg.instruction, motion=cfg.motion, out_dir=out,
-                                  viz=cfg.viz, world=_world(cfg.obstacles), hgm=_hgm(cfg.hgm, cfg.obstacles),
+                                  viz=cfg.viz, world=world, hgm=hgm,
                                   approve=None if cfg.dry_run or not cfg.confirm else
                                   lambda **kw: _approve(out, cfg.safety, **kw))
     finally:
-        cam.stop()
+        if cam is not None:
+            cam.stop()
+        if world is not None:
+            world.close()
     print(f"pointer: {ep.pointer_answer}")
     print(ep.plan_text)
     if ep.failure is not None:
@@ -366,11 +381,16 @@ def cmd_real_twin(cfg: RealTwinConfig) -> int:
         raise ConfigError("--groups and --episodes must be >= 1")
     pose = read_cell(cfg.cell)["T_base_camera"] if cfg.cell else None
     oracle = cfg.pointer.backend == "oracle"
-    results = run_twin_eval(tasks, cfg.groups, cfg.episodes, cfg.output_dir,
-                            (lambda: "oracle") if oracle else (lambda: make_pointer(cfg.pointer)),
-                            make_planner_from_config(cfg.planner), progress=cfg.progress, motion=cfg.motion,
-                            safety=cfg.safety, T_base_camera=pose, video=cfg.video, viz=cfg.viz,
-                            world=_world(cfg.obstacles), hgm=_hgm(cfg.hgm, cfg.obstacles))
+    hgm, world = _hgm(cfg.hgm, cfg.obstacles), _world(cfg.obstacles)
+    try:
+        results = run_twin_eval(tasks, cfg.groups, cfg.episodes, cfg.output_dir,
+                                (lambda: "oracle") if oracle else (lambda: make_pointer(cfg.pointer)),
+                                make_planner_from_config(cfg.planner), progress=cfg.progress, motion=cfg.motion,
+                                safety=cfg.safety, T_base_camera=pose, video=cfg.video, viz=cfg.viz, world=world,
+                                hgm=hgm)
+    finally:
+        if world is not None:
+            world.close()
     results = [r for r in results if r["task"] in tasks]
     summary = summarize(results, cfg.groups)
     label = (f"twin: pointer {cfg.pointer.backend}{' (PRIVILEGED, twin masks)' if oracle else ''}, planner "

@@ -4,9 +4,10 @@ Every link from the base to the flange is a capsule between consecutive frame or
 (:meth:`hiwe.real.kinematics.PiperKinematics.frames`; :data:`SEGMENT_RADII`, the twin's shapes: its base cylinder,
 then :data:`hiwe.real.twin_model.LINK_RADII`).
 A path point collides when an obstacle point lies within a capsule grown by ``clearance``. The obstacle cloud is the
-sensor world's obstacle clusters (:class:`hiwe.real.world.RealWorld`): the arm, the table and the pointed objects,
-which the plan means to touch, are not in it. The gripper (flange to fingertips) is not checked here: near the
-objects it is the grasp's business (HGM's collision filter). Frames: the arm's base frame, metres.
+sensor world's arm-free cloud above the table (:class:`hiwe.real.world.RealWorld`), the pointed objects included:
+the links never touch anything. The gripper (flange to fingertips) and what it carries are **not** checked here:
+they touch the objects by design, and near the grasp it is HGM's collision filter that checks the gripper; on the
+way between grasps nothing does yet. Frames: the arm's base frame, metres.
 """
 
 from __future__ import annotations

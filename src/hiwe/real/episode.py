@@ -6,8 +6,8 @@ and nothing else. With a :class:`~hiwe.real.world.RealWorld` the scene descripti
 simulation's sensor-only world model with the Piper's own model removing the arm from the cloud), HGM can refine
 the plan's grasps on its cloud, and the arm's paths are checked against its obstacle clusters
 (:mod:`hiwe.real.collision`; refused, not re-planned). The motion is :func:`hiwe.real.execute.execute_plan`: every
-waypoint checked against the safety box and every joint command against the guard; with a
-:class:`~hiwe.real.dryrun.DryRunSDK` nothing moves and the command stream is written instead.
+waypoint checked against the safety box and every joint command against the guard; with a dry-run SDK
+(:class:`~hiwe.real.twin.TwinSDK` in the commands) nothing moves and the command stream is written instead.
 
 Frames: the arm's base frame is the world frame (the calibration's ``T_base_camera`` is the frames' pose).
 """
@@ -25,7 +25,7 @@ import numpy as np
 
 from hiwe.errors import HiWEError, NotApprovedError, failure_from_exception
 from hiwe.geometry.lifting import lift_scene
-from hiwe.real.execute import RealMotionConfig, execute_plan
+from hiwe.real.execute import RealMotionConfig, prepare_plan, send_plan
 from hiwe.real.piper import PiperArm
 from hiwe.types import Observation, Workspace
 
@@ -66,8 +66,9 @@ def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, ins
 
     A :class:`~hiwe.errors.HiWEError` of any stage ends the episode with that stage recorded (nothing after it
     runs); ``out_dir`` gets ``real_episode.json`` and, with ``viz="rerun"``, ``episode.rrd``
-    (:func:`record_real_episode`). ``approve(plan=, frame=, pointed=)``, when given, is asked before the arm
-    moves: False ends the episode in the motion stage (``NotApproved``) with nothing sent. ``world``: a
+    (:func:`record_real_episode`). ``approve(plan=, frame=, pointed=, grasps=)``, when given, is asked after every
+    check of the plan (the one that will be sent, HGM's grasps in it) and before the arm moves: False ends the
+    episode in the motion stage (``NotApprovedError``) with nothing sent. ``world``: a
     :class:`~hiwe.real.world.RealWorld` gives the planner obstacle points from the camera's depth (None: none);
     ``hgm`` (:func:`hiwe.real.grasping.piper_hgm`, with a ``world``) replaces each grasp waypoint by HGM's grasp on
     the world's arm-free cloud, its pre-grasp within :data:`~hiwe.real.grasping.PIPER_PREGRASP_RANGE`.
@@ -104,10 +105,11 @@ def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, ins
         if hgm is not None:
             plan = products["plan"] = _refine(plan, scene, world, hgm, ep, products)
             lap("grasp")
-        if approve is not None and not approve(plan=plan, frame=frame, pointed=pointed):
-            raise NotApprovedError("the operator did not approve the plan: nothing was sent")
         checker = world.path_checker(arm.kin) if world is not None else None
-        ep.steps = execute_plan(arm, plan, motion, checker=checker)
+        prepared = prepare_plan(arm, plan, motion, checker=checker)  # every check before anything is sent
+        if approve is not None and not approve(plan=plan, frame=frame, pointed=pointed, grasps=ep.grasps):
+            raise NotApprovedError("the operator did not approve the plan: nothing was sent")
+        ep.steps = send_plan(arm, prepared, motion)
         lap("motion")
     except HiWEError as e:
         f = failure_from_exception(e)
@@ -160,6 +162,15 @@ def record_real_episode(path: str | Path, ep: RealEpisode, arm: PiperArm, *, fra
     from hiwe.recording import EpisodeRecording
 
     rec = EpisodeRecording(path, "real_cell", camera=frame.name if frame is not None else "realsense")
+    try:
+        _log_real(rec, ep, arm, frame, pointed, scene, plan, hgm_results)
+    finally:
+        rec.close()
+    return Path(path)
+
+
+def _log_real(rec: Any, ep: RealEpisode, arm: PiperArm, frame: Any, pointed: Any, scene: Any, plan: Any,
+              hgm_results: list | None) -> None:
     rec.set_time(0.0)
     rec.rec.log("log", rec.rr.TextLog(f"instruction: {ep.instruction}"))
     if frame is not None:
@@ -187,5 +198,3 @@ def record_real_episode(path: str | Path, ep: RealEpisode, arm: PiperArm, *, fra
     f = ep.failure
     text = "all stages ran" if f is None else f"FAILURE at {f['stage']}: {f['error_type']}: {f['message']}"
     rec.log_outcome("real cell", text, f is None, t)
-    rec.close()
-    return Path(path)

@@ -104,7 +104,6 @@ def _segment_paths(kin, segment: list, q: np.ndarray, R: np.ndarray | None, cfg:
         goal = tcp_target(step, start, cfg)
         if R is not None and step.approach is not None:
             goal[:3, :3] = R
-        q_goal = kin.ik(goal, q)
         if step.linear:
             n = max(1, int(np.ceil(np.linalg.norm(goal[:3, 3] - start[:3, 3]) / cfg.linear_step_m)))
             qs = [q]
@@ -113,7 +112,7 @@ def _segment_paths(kin, segment: list, q: np.ndarray, R: np.ndarray | None, cfg:
                 T[:3, 3] = start[:3, 3] + (goal[:3, 3] - start[:3, 3]) * k / n
                 qs.append(kin.ik(T, qs[-1], restarts=False))  # a straight line: no jump to another branch
         else:
-            qs = [q, q_goal]
+            qs = [q, kin.ik(goal, q)]
         path = _densify(qs, cfg.step_rad)
         out.append(path)
         q = path[-1]
@@ -186,26 +185,40 @@ def _distance(kin, wp: Waypoint, R: np.ndarray, q: np.ndarray) -> float:
         return float("inf")
 
 
-def execute_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None, *, checker=None) -> list[dict]:
-    """Run ``plan`` on ``arm`` (see the module docstring); returns one record per step (kind, points, seconds).
-    ``checker`` (a :class:`~hiwe.real.collision.PathChecker`) checks every path point against the scene first.
+def prepare_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None, *, checker=None) -> list:
+    """Every check of ``plan`` on ``arm`` before anything is sent: the box, IK, every path point against the guard,
+    ``checker`` (a :class:`~hiwe.real.collision.PathChecker`) against the scene, both gripper commands against the
+    gripper limits. Returns the steps :func:`send_plan` streams (joint paths (N, 6) radians and gripper commands).
 
     Raises:
-        SafetyError: the plan, or a point of it, is refused; nothing is sent when this happens before the motion.
-        IKError: a waypoint is unreachable (nothing is sent).
-        MotionPlanningError: a path point brings an arm link into the scene (nothing is sent).
+        SafetyError: the plan, a point of it or a gripper command is refused.
+        IKError: a waypoint is unreachable.
+        MotionPlanningError: a path point brings an arm link into the scene.
     """
     cfg = cfg or RealMotionConfig()
     lim = arm.guard.limits
     if cfg.step_rad > lim.max_joint_step_rad:
         raise SafetyError(f"motion step {cfg.step_rad} rad is over the safety step limit {lim.max_joint_step_rad}")
+    arm.guard.check_gripper(cfg.open_width_m, 0.0)
+    arm.guard.check_gripper(cfg.close_width_m, cfg.effort)
     steps = plan_joint_paths(arm, plan, cfg, arm.start_joints())
     paths = [s for s in steps if not isinstance(s, GripperCommand)]
     if paths:
         arm.check_path(np.concatenate(paths))
         if checker is not None:
             checker.check(np.concatenate(paths))
-    dt = cfg.step_rad / (cfg.speed_fraction * lim.max_joint_speed_rad_s)
+    return steps
+
+
+def send_plan(arm: PiperArm, steps: list, cfg: RealMotionConfig | None = None) -> list[dict]:
+    """Stream :func:`prepare_plan`'s steps (every joint target through the guard again as it is sent); returns one
+    record per step (kind, points, seconds).
+
+    Raises:
+        SafetyError: a command refused as it is sent (the arm stops there).
+    """
+    cfg = cfg or RealMotionConfig()
+    dt = cfg.step_rad / (cfg.speed_fraction * arm.guard.limits.max_joint_speed_rad_s)
     records = []
     for s in steps:
         if isinstance(s, GripperCommand):
@@ -219,3 +232,13 @@ def execute_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None,
             arm.follow(s, dt)
             records.append({"kind": "move", "points": int(len(s)), "seconds": round(len(s) * dt, 3)})
     return records
+
+
+def execute_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None, *, checker=None) -> list[dict]:
+    """:func:`prepare_plan` then :func:`send_plan` (see the module docstring): nothing is sent unless every check
+    passed.
+
+    Raises:
+        SafetyError, IKError, MotionPlanningError: as :func:`prepare_plan` (nothing is sent) or :func:`send_plan`.
+    """
+    return send_plan(arm, prepare_plan(arm, plan, cfg, checker=checker), cfg)

@@ -28,8 +28,10 @@ PIPER_DH = np.array([
 PIPER_JOINT_LIMITS = np.array([
     [-2.6179, 2.6179], [0.0, 3.14], [-2.967, 0.0], [-1.745, 1.745], [-1.22, 1.22], [-2.09439, 2.09439],
 ])
-#: IK restarts (radians) after a stalled descent: a ready pose over the table, the arm turned to either side.
-IK_SEEDS = (np.array([0.0, 1.0, -1.0, 0.0, 0.5, 0.0]), np.array([0.6, 1.2, -1.0, 0.0, 0.8, 0.0]),
+#: A ready pose over the table, radians: the TCP about (0.33, 0, 0.34) m (the dry runs' and the twin's start).
+READY_JOINTS = (0.0, 1.0, -1.0, 0.0, 0.5, 0.0)
+#: IK restarts (radians) after a stalled descent: the ready pose, the arm turned to either side.
+IK_SEEDS = (np.array(READY_JOINTS), np.array([0.6, 1.2, -1.0, 0.0, 0.8, 0.0]),
             np.array([-0.6, 1.2, -1.0, 0.0, 0.8, 0.0]))
 #: The gripper's stroke range, metres (the piper_sdk's default).
 PIPER_GRIPPER_RANGE = (0.0, 0.07)

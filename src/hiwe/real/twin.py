@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from hiwe.real.dryrun import DryRunSDK
-from hiwe.real.kinematics import PiperKinematics
+from hiwe.real.kinematics import READY_JOINTS, PiperKinematics
 from hiwe.real.twin_model import cell_xml, default_camera_pose
 from hiwe.real.twin_tasks import TwinTask
 from hiwe.real.units import mdeg_to_rad, um_to_m
@@ -75,7 +75,7 @@ class CellTwin:
         self.finger_geoms = (m.geom("finger_l").id, m.geom("finger_r").id)
         self.flange = m.body("link6").id
         self._index_entities(task.entities if task else {})
-        self.q_target = np.asarray((0.0, 1.0, -1.0, 0.0, 0.5, 0.0) if q0 is None else q0, dtype=float)
+        self.q_target = np.asarray(READY_JOINTS if q0 is None else q0, dtype=float)
         self.data.qpos[self.arm_qpos] = self.q_target
         self.width = self.width_target = 0.0
         self.held: dict[str, Any] | None = None
@@ -276,7 +276,6 @@ class TwinSDK(DryRunSDK):
     def __init__(self, twin: CellTwin) -> None:
         super().__init__(twin.q_target)
         self.twin = twin
-        self.t0 = 0.0
 
     def _log(self, name: str, args: tuple, **si: Any) -> None:
         self.commands.append({"t": round(self.twin.clock(), 4), "call": name, "args": list(args), **si})

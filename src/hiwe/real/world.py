@@ -18,6 +18,9 @@ from hiwe.real.kinematics import PiperKinematics
 from hiwe.real.twin_model import piper_xml
 from hiwe.types import ObjectPoints2D, Observation, SceneDescription, Workspace
 
+#: Cloud points at most this high above the fitted table plane are the table, not obstacles of the arm's links, m.
+TABLE_CLEARANCE = 0.01
+
 
 class PiperRobotModel:
     """The Piper alone (no table, no scene), posed at its measured state, for the self-filter.
@@ -61,25 +64,25 @@ class RealWorld:
         self.config = config or WorldModelConfig()
         self.model = SensorWorldModel(self.config, robot_model=PiperRobotModel(kinematics))
         self.cloud = None  # the arm-free fused cloud of the last describe (HGM's cloud)
-        self.obstacles = np.zeros((0, 3))  # every point of its obstacle clusters (the paths' collision check)
+        self.obstacles = np.zeros((0, 3))  # the arm-free cloud above the table (the paths' collision check)
 
     def describe(self, obs: Observation, pointed: ObjectPoints2D, box: Workspace, seed: int = 0
                  ) -> SceneDescription:
         """The planner's scene: the pointed objects lifted, and the obstacle points the world model found (its
-        arm-free cloud is kept as :attr:`cloud`, all its obstacle clusters' points as :attr:`obstacles`).
+        arm-free cloud is kept as :attr:`cloud`; its points more than :data:`TABLE_CLEARANCE` above the table, the
+        pointed objects included, as :attr:`obstacles`: the arm's links must avoid them all).
 
         Raises:
             LiftingError: an object has no valid depth under its points.
             PlaneNotFoundError: no table plane in the arm-free cloud.
         """
         from hiwe.geometry.lifting import lift_scene
-        from hiwe.world.model import MIN_CLUSTER
 
         scene = lift_scene(obs, pointed, box, obstacles=False)
         perceived = self.model.build(obs, {o.name: o.points for o in scene.objects}, np.random.default_rng(seed))
         self.cloud = perceived.cloud
-        clusters = [c.points for c in perceived.scene.obstacle_clusters.values() if len(c) >= MIN_CLUSTER]
-        self.obstacles = np.concatenate(clusters) if clusters else np.zeros((0, 3))
+        pts = perceived.cloud.points
+        self.obstacles = pts[perceived.plane.height(pts) > TABLE_CLEARANCE]
         return replace(scene, obstacles=perceived.obstacle_points(self.config.obstacle_points))
 
     def path_checker(self, kinematics: PiperKinematics | None = None, clearance: float = 0.01):
@@ -93,4 +96,4 @@ class RealWorld:
         self.model.close()
 
 
-__all__ = ["PiperRobotModel", "RealWorld"]
+__all__ = ["TABLE_CLEARANCE", "PiperRobotModel", "RealWorld"]

@@ -133,8 +133,6 @@ class SortSkill:
     """"sort ... into the bins": each ``<colour> bin`` gets the other scene object of the same colour word, picked
     and placed into it in turn (the bins in name order)."""
 
-    VERBS = frozenset({"sort", "put", "place", "move"})
-
     @staticmethod
     def _pairs(scene: SceneDescription) -> list[tuple[SceneObject, SceneObject]]:
         pairs = []
