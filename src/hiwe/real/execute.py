@@ -6,7 +6,7 @@ interpolated into joint steps (straight in joint space, or in Cartesian space fo
 path point checked (:meth:`hiwe.real.piper.PiperArm.check_path`). Only then are the paths streamed, at a rate that
 keeps the joints under ``speed_fraction`` of the speed limit. A plan with one bad waypoint sends nothing.
 
-With a :class:`~hiwe.real.collision.PathChecker` (the sensor world's obstacle clusters) every path point's links are
+With a :class:`~hiwe.real.collision.PathChecker` (the sensor world's cloud above the table) every path point's links are
 checked against the scene before anything is sent; the paths are not re-planned around obstacles (a colliding plan
 is refused). The safety box, the joint limits and the speed limits bound the arm in any case.
 
