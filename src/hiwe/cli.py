@@ -93,7 +93,7 @@ COMMANDS: dict[str, Command] = {
     "real calibrate": Command("eye-to-hand calibration: poses with the board on the gripper -> the cell file",
                               "hiwe.commands.real:RealCalibrateConfig", "hiwe.commands.real:cmd_real_calibrate"),
     "real twin": Command("the four real-cell tasks on the cell's MuJoCo twin (dry runs executed and judged)",
-                         "hiwe.commands.real:RealTwinConfig", "hiwe.commands.real:cmd_real_twin"),
+                         "hiwe.commands.real_twin:RealTwinConfig", "hiwe.commands.real_twin:cmd_real_twin"),
     "real record": Command("record RealSense frames to a directory the replay camera plays back",
                            "hiwe.commands.real:RealRecordConfig", "hiwe.commands.real:cmd_real_record"),
     "train data-scaling": Command("the data-scaling study: demonstrations -> policies -> success vs. demos (resumable)",
