@@ -45,15 +45,13 @@ class TopDownGenerator:
 
     def object_points(self, points: np.ndarray, center: np.ndarray) -> np.ndarray:
         """The points connected (within :attr:`link`) to the one nearest ``center`` (3,), metres."""
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
         from scipy.spatial import cKDTree
+
+        from hiwe.world.segment import graph_components
 
         if len(points) < 2:
             return points
-        pairs = cKDTree(points).query_pairs(self.link, output_type="ndarray")
-        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
-        _, label = connected_components(graph, directed=False)
+        label = graph_components(len(points), cKDTree(points).query_pairs(self.link, output_type="ndarray"))
         seed = int(np.argmin(np.linalg.norm(points - np.asarray(center, dtype=float), axis=1)))
         return points[label == label[seed]]
 

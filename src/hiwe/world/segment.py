@@ -110,7 +110,7 @@ def color_features(colors: np.ndarray) -> np.ndarray:
     return np.concatenate([chroma, 0.5 * grey], axis=1)
 
 
-def _components(n: int, edges: np.ndarray) -> np.ndarray:
+def graph_components(n: int, edges: np.ndarray) -> np.ndarray:
     """(n,) connected-component label of each node of the undirected graph with (E, 2) ``edges``."""
     graph = coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])), shape=(n, n))
     return connected_components(graph, directed=False)[1]
@@ -151,7 +151,7 @@ def _grow(tree: cKDTree, feats: np.ndarray, seeds: np.ndarray, inside: np.ndarra
     anchors = anchors[inside[anchors]]
     ok = inside[edges[:, 0]] & inside[edges[:, 1]]
     ok &= np.linalg.norm(feats[edges[:, 0]] - feats[edges[:, 1]], axis=1) <= p.color_tol
-    labels = _components(len(feats), edges[ok])
+    labels = graph_components(len(feats), edges[ok])
     return np.isin(labels, labels[anchors]) & inside
 
 
@@ -178,7 +178,7 @@ def _obstacles(cloud: PointCloud, p: SegmentParams) -> tuple[PointCloud, np.ndar
     """Cluster ``cloud`` by connectivity, drop speckle, voxel-downsample each cluster; (cloud, (M,) labels)."""
     if len(cloud) == 0:
         return cloud, np.zeros(0, dtype=int)
-    labels = _components(len(cloud), cKDTree(cloud.points).query_pairs(p.obstacle_radius, output_type="ndarray"))
+    labels = graph_components(len(cloud), cKDTree(cloud.points).query_pairs(p.obstacle_radius, output_type="ndarray"))
     sizes = np.bincount(labels)
     order = [k for k in np.argsort(-sizes, kind="stable") if sizes[k] >= p.min_obstacle_points]
     parts = [voxel_downsample(cloud.select(labels == k), p.obstacle_voxel) for k in order]
