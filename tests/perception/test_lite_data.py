@@ -279,3 +279,27 @@ def test_build_pointing_dataset(tmp_path):
     # the shared render of the test splits gives what generating each split on its own gives
     alone = list(generate_pointing(["sort_mustard"], scenes=1, image_size=64, **POINTING_SPLITS["test_phrasing"]))
     assert all(_same(a, b) for a, b in zip(alone, read_dataset(dirs["test_phrasing"]), strict=True))
+
+
+def test_train_phrasings_share_no_heldout_words():
+    """The held-out templates and synonyms stay unseen: no train template is a held-out one, and none uses a
+    held-out template's distinctive words or a held-out synonym (so test_phrasing measures what carries over)."""
+    from hiwe.perception.refer import _SYNONYMS
+
+    train = {t for v in _TEMPLATES.values() for t in v["train"]}
+    test = {t for v in _TEMPLATES.values() for t in v["test"]}
+    assert train and test and not train & test
+    distinct = ("in the scene", "on the table", "that is", "coloured", "furthest", "end", "viewer", "front", "back",
+                "cube", "item", "pad")
+    words = train | {w for v in _SYNONYMS["train"].values() for w in v}
+    for phrase in distinct:
+        assert not [t for t in words if re.search(rf"\b{re.escape(phrase)}\b", t)], phrase
+    assert set(_SYNONYMS["test"].values()).isdisjoint(words)
+
+
+def test_train_phrasing_names_a_colour_alone_only_when_it_is_unique():
+    out = list(generate_pointing(["pick_and_lift"], split="train", scenes=2, image_size=SIZE))
+    alone = [s for s in out if s.category == "color" and re.search(r"\b(object|thing|one)\b", s.instruction)]
+    assert alone and all(_template_of(s.instruction, "train") for s in alone)
+    held = list(generate_pointing(["pick_and_lift"], split="test", scenes=2, image_size=SIZE, phrasing="heldout"))
+    assert not [s for s in held if s.category == "color" and re.search(r"\b(object|item)\b", s.instruction)]

@@ -4,12 +4,13 @@ Each sample is one camera view (the front camera by default) of a task's episode
 segmentation, and an expression naming one visible object by
 
 - ``name``: its kind, when it is the only one of its kind in view ("the target");
-- ``color``: colour and kind, when that pair is unique ("the lime block");
+- ``color``: colour and kind, when that pair is unique ("the lime block"); in the train phrasing also the colour
+  alone when no other object in view has it ("the lime one"), so that colour is learnt apart from the kind;
 - ``position``: its place among the objects of its kind (or all objects): leftmost/rightmost in the image, or
   nearest to/farthest from the camera, only where the margin to the runner-up is clear.
 
 Splits: ``train`` and ``test`` differ in their scene seeds (disjoint ranges) and their phrasings (each
-category has its own train and held-out test templates, and kinds their own synonyms: "block" vs "cube").
+category has its own train and held-out test templates, and kinds their own synonyms: "toy block" vs "cube").
 Generation is deterministic: (task, split, run, scene index) fixes the seed and the phrasing. A few thousand
 samples take minutes (one render of one camera per scene).
 """
@@ -34,20 +35,40 @@ SPLIT_SEEDS = {"train": 500_000, "test": 1_000_000}
 RUN_STRIDE = 100_000
 CATEGORIES = ("name", "color", "position")
 
+#: Train templates are written apart from the held-out ones and share none of their distinctive words ("in the
+#: scene", "on the table", "that is", "coloured", "furthest", "end", "viewer", "front", "back") nor their synonyms
+#: (a test checks it): held-out phrasings measure what carries over to wording never trained on.
 _TEMPLATES: dict[str, dict[str, tuple[str, ...]]] = {
-    "name": {"train": ("the {noun}", "{noun}"), "test": ("the {noun} in the scene", "the {noun} on the table")},
-    "color": {"train": ("the {color} {noun}", "{color} {noun}"),
+    "name": {"train": ("the {noun}", "{noun}", "a {noun}", "the {noun} here", "that {noun}", "the only {noun}",
+                       "the {noun} you can see", "the single {noun} in view"),
+             "test": ("the {noun} in the scene", "the {noun} on the table")},
+    "color": {"train": ("the {color} {noun}", "{color} {noun}", "a {color} {noun}", "the {noun} in {color}",
+                        "the {noun} painted {color}", "the {color} {noun} here"),
               "test": ("the {noun} that is {color}", "the {color}-coloured {noun}")},
-    "left": {"train": ("the leftmost {noun}", "the {noun} on the far left"),
+    "left": {"train": ("the leftmost {noun}", "the {noun} on the far left", "the {noun} on the left",
+                       "the left {noun}", "the {noun} most to the left", "the {noun} on the left side",
+                       "the {noun} left of the others"),
              "test": ("the {noun} furthest to the left", "the {noun} at the left end")},
-    "right": {"train": ("the rightmost {noun}", "the {noun} on the far right"),
+    "right": {"train": ("the rightmost {noun}", "the {noun} on the far right", "the {noun} on the right",
+                        "the right {noun}", "the {noun} most to the right", "the {noun} on the right side",
+                        "the {noun} right of the others"),
               "test": ("the {noun} furthest to the right", "the {noun} at the right end")},
-    "near": {"train": ("the {noun} closest to the camera", "the nearest {noun}"),
+    "near": {"train": ("the {noun} closest to the camera", "the nearest {noun}", "the closest {noun}",
+                       "the {noun} nearest the camera", "the {noun} closest to me", "the {noun} nearest to us",
+                       "the {noun} nearer to the camera than the others"),
              "test": ("the {noun} nearest to the viewer", "the {noun} in the front")},
-    "far": {"train": ("the {noun} farthest from the camera", "the farthest {noun}"),
+    "far": {"train": ("the {noun} farthest from the camera", "the farthest {noun}", "the most distant {noun}",
+                      "the {noun} farthest from me", "the {noun} most distant from the camera",
+                      "the {noun} farthest away", "the {noun} behind the others"),
             "test": ("the {noun} furthest from the viewer", "the {noun} at the back")},
 }
-_SYNONYMS = {"train": {}, "test": {"block": "cube", "target": "target pad", "object": "item"}}
+#: Held-out synonyms replace a kind always; train synonyms replace it in :data:`TRAIN_SYNONYM_P` of expressions.
+_SYNONYMS: dict[str, dict[str, str | tuple[str, ...]]] = {
+    "train": {"block": ("toy block", "building block"), "target": ("target zone", "goal marker"),
+              "object": ("thing", "one")},
+    "test": {"block": "cube", "target": "target pad", "object": "item"},
+}
+TRAIN_SYNONYM_P = 0.3
 #: What the pointer is asked (the expression is filled in).
 INSTRUCTION = "Point at {expression}."
 
@@ -107,7 +128,10 @@ def _noun(entity: str, relevant: Sequence[str]) -> str:
 def _phrase(rng: np.random.Generator, key: str, split: str, **fields: str) -> str:
     options = _TEMPLATES[key][split]
     noun = fields.get("noun", "")
-    fields["noun"] = _SYNONYMS[split].get(noun, noun)
+    synonym = _SYNONYMS[split].get(noun, noun)
+    if isinstance(synonym, tuple):  # train: sometimes one of the kind's other words
+        synonym = synonym[int(rng.integers(len(synonym)))] if rng.random() < TRAIN_SYNONYM_P else noun
+    fields["noun"] = synonym
     return options[int(rng.integers(len(options)))].format(**fields)
 
 
@@ -154,6 +178,9 @@ def scene_samples(frame: CameraFrame, colors: dict[str, str], relevant: Sequence
             add(o, "name", _phrase(rng, "name", split, noun=o.noun))
         if sum(p.noun == o.noun and p.color == o.color for p in objs) == 1:
             add(o, "color", _phrase(rng, "color", split, noun=o.noun, color=o.color))
+        if split == "train" and sum(p.color == o.color for p in objs) == 1:
+            # the colour without the kind ("the lime one"): colour learnt apart from the kind it came with
+            add(o, "color", _phrase(rng, "color", split, noun="object", color=o.color))
         group, noun = (same, o.noun) if len(same) >= 2 else (objs, "object")
         if len(group) < 2:
             continue
