@@ -114,6 +114,21 @@ def test_the_oracle_pointer_is_refused_on_the_real_cell(tmp_path, capsys):
     assert "the real cell has none" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("command", [["run", "--instruction", "pick up the cup"], ["calibrate", "--poses", "P"]])
+def test_the_real_arm_is_refused_replayed_frames(tmp_path, capsys, monkeypatch, command):
+    from hiwe.real.piper import PiperArm
+
+    def no_arm(cls, can="can0", **kw):
+        raise AssertionError("the arm was connected")
+
+    monkeypatch.setattr(PiperArm, "open", classmethod(no_arm))
+    poses = tmp_path / "poses.json"
+    poses.write_text(json.dumps([[0.0] * 6]))
+    args = [str(poses) if a == "P" else a for a in command]
+    assert main(["real", *args, "--camera", f"replay:{tmp_path}", "--dry_run", "False"]) == 2
+    assert "needs the live camera" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("answer, moved", [("n\n", False), ("y\n", True)])
 def test_the_real_arm_moves_only_after_the_operator_approves_the_plan(tmp_path, capsys, monkeypatch, answer, moved):
@@ -121,15 +136,24 @@ def test_the_real_arm_moves_only_after_the_operator_approves_the_plan(tmp_path, 
 
     from fake_piper import FakePiperSDK
 
+    from hiwe.real.camera import ReplayCamera
     from hiwe.real.piper import PiperArm
 
     frames = _replayed_scene(tmp_path)
     sdk = FakePiperSDK(joints_mdeg=[0, 57296, -57296, 0, 28648, 0])  # the ready pose
     monkeypatch.setattr(PiperArm, "open", classmethod(lambda cls, can="can0", **kw: cls(sdk, **kw)))
+
+    def live(camera, serial="", cell="", need_pose=False):  # the "RealSense": the recorded frame, pose included
+        assert camera == "realsense" and need_pose
+        cam = ReplayCamera(frames)
+        cam.start()
+        return cam
+
+    monkeypatch.setattr("hiwe.commands.real._camera", live)
     monkeypatch.setattr("sys.stdin", io.StringIO(answer))
     monkeypatch.setattr("time.sleep", lambda s: None)
     out = tmp_path / "run"
-    rc = main(["real", "run", "--camera", f"replay:{frames}", "--instruction", "put the block on the target",
+    rc = main(["real", "run", "--camera", "realsense", "--instruction", "put the block on the target",
                "--output_dir", str(out), "--dry_run", "False", "--cell", "", *SIM_FRAME])
     text = capsys.readouterr()
     assert "Move the arm? [y/N]" in text.out and (out / "points.png").exists()

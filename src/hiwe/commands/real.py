@@ -200,6 +200,17 @@ def _camera(camera: str, serial: str = "", cell: str = "", need_pose: bool = Fal
     return cam
 
 
+def _live_camera_for_the_arm(camera: str, dry_run: bool) -> None:
+    """Refuse the real arm with replayed frames: it would act on (or calibrate against) views that are not of it.
+
+    Raises:
+        ConfigError: ``--dry_run False`` with ``--camera replay:DIR``.
+    """
+    if not dry_run and camera.startswith("replay:"):
+        raise ConfigError("--dry_run False needs the live camera (--camera realsense): replayed frames do not show "
+                          "where the real arm and the objects are now; replay them with a dry run")
+
+
 def sensor_world(obstacles: bool):
     """The real cell's sensor world (:class:`hiwe.real.world.RealWorld`), or None without obstacles."""
     from hiwe.real.world import RealWorld
@@ -255,6 +266,7 @@ def cmd_real_run(cfg: RealRunConfig) -> int:
     if cfg.pointer.backend == "oracle":
         raise ConfigError("--pointer.backend oracle reads the simulator's masks: the real cell has none; use lite, "
                           "qwen or openai")
+    _live_camera_for_the_arm(cfg.camera, cfg.dry_run)
     pointer, planner = make_pointer(cfg.pointer), make_planner_from_config(cfg.planner)
     hgm = real_hgm(cfg.hgm, cfg.obstacles)  # options checked before the camera starts and the arm connects
     world = sensor_world(cfg.obstacles)
@@ -320,6 +332,7 @@ def cmd_real_calibrate(cfg: RealCalibrateConfig) -> int:
         poses = [np.asarray(q, dtype=float).reshape(6) for q in json.loads(Path(cfg.poses).read_text())]
     except (ValueError, TypeError) as e:
         raise ConfigError(f"--poses: {cfg.poses} must be a JSON list of 6-joint lists ({e})") from None
+    _live_camera_for_the_arm(cfg.camera, cfg.dry_run)
     spec = CharucoSpec(cfg.squares_x, cfg.squares_y, cfg.square_m, cfg.marker_m, cfg.dictionary)
     cam = _camera(cfg.camera, cfg.serial)  # its pose is what is being solved
     try:
