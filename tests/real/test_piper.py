@@ -183,3 +183,19 @@ def test_the_real_sdk_has_every_method_the_arm_calls():
     used = {n for n in dir(FakePiperSDK) if n[0].isupper()}
     missing = [n for n in used if not hasattr(sdk_mod.C_PiperInterface_V2, n)]
     assert not missing
+
+
+def test_a_stream_that_stalls_while_the_arm_moves_is_stopped_not_resumed():
+    arm, sdk, clock = _arm(lag=True)  # the arm lags behind its targets: still moving
+    stalls = iter([0.02, 0.02, 0.8])  # the third wait overruns the 0.5 s watchdog (a hung host)
+    arm.sleep = lambda dt: clock.sleep(next(stalls, dt))
+    path = READY + np.linspace(0.0, 0.05, 6)[:, None]
+    with pytest.raises(WatchdogError):
+        arm.follow(path, dt=0.02)
+    assert len(sdk.sent("JointCtrl")) == 3 and sdk.sent("EmergencyStop") == [(0x01,)]
+
+
+def test_a_stream_on_time_never_trips_the_watchdog():
+    arm, sdk, clock = _arm(lag=True)
+    arm.follow(READY + np.linspace(0.0, 0.05, 30)[:, None], dt=0.02)
+    assert len(sdk.sent("JointCtrl")) == 30 and sdk.sent("EmergencyStop") == []

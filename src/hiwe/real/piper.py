@@ -129,14 +129,19 @@ class PiperArm:
 
     def follow(self, path: np.ndarray, dt: float) -> None:
         """Stream a joint path (N, 6) radians, one target every ``dt`` seconds; every target is checked before the
-        first is sent (a path with any refused point sends nothing), and again as it is sent.
+        first is sent (a path with any refused point sends nothing), and again as it is sent. Before each target
+        after the first the watchdog is checked: a stream that stalled for more than ``watchdog_s`` while the arm
+        was still moving is stopped there (emergency stop, nothing more sent), not resumed.
 
         Raises:
             SafetyError: a refused point (with its index).
+            WatchdogError: the stream stalled while the arm moved (the stop was sent).
         """
         path = np.atleast_2d(np.asarray(path, dtype=float))
         self.check_path(path)
-        for q in path:
+        for i, q in enumerate(path):
+            if i:
+                self.check_watchdog()
             self.move_joints(q)
             self.sleep(dt)
 
