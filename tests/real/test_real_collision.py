@@ -10,7 +10,7 @@ from hiwe.errors import MotionPlanningError
 from hiwe.planning.protocol import parse_plan
 from hiwe.real.collision import SEGMENT_RADII, PathChecker
 from hiwe.real.dryrun import DryRunSDK
-from hiwe.real.execute import execute_plan
+from hiwe.real.execute import RealMotionConfig, execute_plan, plan_joint_paths
 from hiwe.real.kinematics import PiperKinematics
 from hiwe.real.piper import PiperArm
 from hiwe.types import Workspace
@@ -46,17 +46,52 @@ def test_a_point_on_a_link_collides_and_one_beyond_its_radius_and_clearance_does
     assert PathChecker(np.zeros((0, 3))).collision(q) is None
 
 
-def test_an_obstacle_on_the_sweep_refuses_the_plan_and_nothing_is_sent():
+def _sweep_wall(arm) -> np.ndarray:
+    """A cube where the wrist passes halfway along PLAN's straight joint path across (clear of the start and of the
+    first move)."""
+    across = plan_joint_paths(arm, parse_plan(PLAN, Workspace()), RealMotionConfig(), arm.start_joints())[2]
+    F = arm.kin.frames(across[len(across) // 2])
+    return _cube((F[3][:3, 3] + F[4][:3, 3]) / 2)
+
+
+def _sent(sdk) -> list:
+    return [c for c in sdk.commands if c["call"] in ("JointCtrl", "GripperCtrl")][1:]  # after the connect's enable
+
+
+def test_an_obstacle_on_the_sweep_refuses_the_plan_without_replanning_and_nothing_is_sent():
     arm, sdk = _arm()
-    plan = parse_plan(PLAN, Workspace())
-    # where the forearm passes on its way across (the straight joint path's midpoint)
-    kin = arm.kin
-    q_mid = (kin.ik(_down(0.30, 0.15, 0.10), np.array(READY)) + kin.ik(_down(0.30, -0.15, 0.10), np.array(READY))) / 2
-    F = kin.frames(q_mid)
-    wall = _cube((F[2][:3, 3] + F[3][:3, 3]) / 2)
     with pytest.raises(MotionPlanningError, match="comes"):
-        execute_plan(arm, plan, checker=PathChecker(wall))
-    assert not [c for c in sdk.commands if c["call"] in ("JointCtrl", "GripperCtrl")][1:]  # only the connect's enable
+        execute_plan(arm, parse_plan(PLAN, Workspace()), RealMotionConfig(replan=False),
+                     checker=PathChecker(_sweep_wall(arm)))
+    assert not _sent(sdk)
+
+
+def test_a_free_move_that_meets_the_scene_is_replanned_around_it():
+    arm, sdk = _arm()
+    checker = PathChecker(_sweep_wall(arm))
+    plan = parse_plan(PLAN, Workspace())
+    straight = plan_joint_paths(arm, plan, RealMotionConfig(), arm.start_joints())
+    assert checker.collision(straight[2][len(straight[2]) // 2]) is not None  # the straight way is blocked
+    records = execute_plan(arm, plan, checker=checker)
+    assert [r["kind"] for r in records] == ["open", "move", "move"]
+    assert records[2].get("replanned") and "replanned" not in records[1]
+    qs = np.array([arm.sent[i]["q"] for i in range(len(arm.sent)) if "q" in arm.sent[i]])
+    assert all(checker.collision(q) is None for q in qs)  # every joint target sent keeps the links clear
+    assert np.allclose(qs[-1], straight[2][-1])  # the same goal joints
+    assert np.max(np.abs(np.diff(qs, axis=0))) <= RealMotionConfig().step_rad + 1e-9
+
+
+def test_a_linear_move_is_never_replanned_and_a_goal_inside_the_scene_is_refused():
+    arm, sdk = _arm()
+    wall = _sweep_wall(arm)
+    linear = PLAN + " linear"  # the move across as a straight TCP line
+    with pytest.raises(MotionPlanningError, match="comes"):
+        execute_plan(arm, parse_plan(linear, Workspace()), checker=PathChecker(wall))
+    across = plan_joint_paths(arm, parse_plan(PLAN, Workspace()), RealMotionConfig(), arm.start_joints())[2]
+    F = arm.kin.frames(across[-1])
+    with pytest.raises(MotionPlanningError, match="move 3 of the plan: .* no way around it"):
+        execute_plan(arm, parse_plan(PLAN, Workspace()), checker=PathChecker(_cube((F[3][:3, 3] + F[4][:3, 3]) / 2)))
+    assert not _sent(sdk)
 
 
 def test_an_obstacle_away_from_the_path_lets_the_plan_run():

@@ -70,7 +70,37 @@ def _rrtconnect(
     resolution: float,
     simplify: str,
 ) -> np.ndarray | None:
-    """OMPL RRTConnect + simplification in the 7-D joint box; (K, 7) vertices or None. OMPL objects stay local."""
+    """OMPL RRTConnect + simplification in the Panda's 7-D joint box; (K, 7) vertices or None."""
+    return rrtconnect(checker.is_valid, checker.world.joint_limits, q_start, q_goal, timeout_s=timeout_s, seed=seed,
+                      resolution=resolution, simplify=simplify)
+
+
+def rrtconnect(
+    is_valid,
+    limits: np.ndarray,
+    q_start: np.ndarray,
+    q_goal: np.ndarray,
+    *,
+    timeout_s: float = 1.0,
+    seed: int = 0,
+    resolution: float = 0.02,
+    simplify: str = "rope",
+) -> np.ndarray | None:
+    """OMPL RRTConnect + simplification in any arm's joint box (the Panda's here, the Piper's in
+    :mod:`hiwe.real.execute`); OMPL objects stay local.
+
+    Args:
+        is_valid: joints (D,) radians -> bool (collision-free and within the limits).
+        limits: (D, 2) joint limits, radians (the search box).
+        q_start, q_goal: (D,) radians, both valid.
+        timeout_s: RRTConnect's time budget, wall seconds.
+        seed: OMPL's seed (a plan is reproducible from it).
+        resolution: motion-check spacing, radians (Euclidean in joint space).
+        simplify: ``"rope"`` (shortcutting + vertex reduction) or ``"max"`` (OMPL's full simplifier).
+
+    Returns:
+        (K, D) path vertices from ``q_start`` to ``q_goal`` (not densified, not re-checked), or None: none found.
+    """
     from ompl import util as ou
 
     level = ou.getLogLevel()
@@ -81,13 +111,15 @@ def _rrtconnect(
         ou.setLogLevel(ou.LOG_NONE)
         ou.RNG.setSeed(int(seed) + 1)  # OMPL rejects seed 0
         ou.setLogLevel(ou.LOG_WARN)  # OMPL informs about every solve() otherwise
-        return _rrtconnect_seeded(checker, q_start, q_goal, timeout_s, resolution, simplify)
+        return _rrtconnect_seeded(is_valid, np.asarray(limits, dtype=float), np.asarray(q_start, dtype=float),
+                                  np.asarray(q_goal, dtype=float), timeout_s, resolution, simplify)
     finally:
         ou.setLogLevel(level)
 
 
 def _rrtconnect_seeded(
-    checker: CollisionChecker,
+    is_valid,
+    limits: np.ndarray,
     q_start: np.ndarray,
     q_goal: np.ndarray,
     timeout_s: float,
@@ -97,28 +129,28 @@ def _rrtconnect_seeded(
     from ompl import base as ob
     from ompl import geometric as og
 
-    lo, hi = checker.world.joint_limits[:, 0], checker.world.joint_limits[:, 1]
-    space = ob.RealVectorStateSpace(7)
-    bounds = ob.RealVectorBounds(7)
-    for i in range(7):
+    dim = len(limits)
+    lo, hi = limits[:, 0], limits[:, 1]
+    space = ob.RealVectorStateSpace(dim)
+    bounds = ob.RealVectorBounds(dim)
+    for i in range(dim):
         bounds.setLow(i, float(lo[i]))
         bounds.setHigh(i, float(hi[i]))
     space.setBounds(bounds)
     # Motions are checked at (Euclidean) steps of `resolution`, no coarser than the final per-joint re-check.
     space.setLongestValidSegmentFraction(resolution / space.getMaximumExtent())
     ss = og.SimpleSetup(space)
-    is_valid = checker.is_valid
-    buf = np.empty(7)
+    buf = np.empty(dim)
 
     def valid(state) -> bool:
-        for i in range(7):
+        for i in range(dim):
             buf[i] = state[i]
         return is_valid(buf)
 
     ss.setStateValidityChecker(valid)
     start, goal = space.allocState(), space.allocState()
     qs, qg = np.clip(q_start, lo, hi), np.clip(q_goal, lo, hi)
-    for i in range(7):
+    for i in range(dim):
         start[i] = float(qs[i])
         goal[i] = float(qg[i])
     ss.setStartAndGoalStates(start, goal)
@@ -135,7 +167,7 @@ def _rrtconnect_seeded(
         ps.ropeShortcutPath(path)  # deterministic, cheap
         ps.reduceVertices(path)
     states = path.getStates()
-    verts = np.array([[s[i] for i in range(7)] for s in states], dtype=float)
+    verts = np.array([[s[i] for i in range(dim)] for s in states], dtype=float)
     verts[0], verts[-1] = q_start, q_goal
     return verts
 

@@ -5,9 +5,10 @@ camera's frame (RGB, depth, K and the calibrated pose, no segmentation), the arm
 and nothing else. With a :class:`~hiwe.real.world.RealWorld` the scene description has obstacle points (the
 simulation's sensor-only world model with the Piper's own model removing the arm from the cloud), HGM can refine
 the plan's grasps on its cloud, and the arm's links are checked against its cloud above the table
-(:mod:`hiwe.real.collision`; refused, not re-planned). The motion is :func:`hiwe.real.execute.execute_plan`: every
-waypoint checked against the safety box and every joint command against the guard; with a dry-run SDK
-(:class:`~hiwe.real.twin.TwinSDK` in the commands) nothing moves and the command stream is written instead.
+(:mod:`hiwe.real.collision`; a free-space move re-planned around it, a linear one refused). The motion is
+:func:`hiwe.real.execute.execute_plan`: every waypoint checked against the safety box and every joint command
+against the guard; with a dry-run SDK (:class:`~hiwe.real.twin.TwinSDK` in the commands) nothing moves and the
+command stream is written instead.
 
 Frames: the arm's base frame is the world frame (the calibration's ``T_base_camera`` is the frames' pose).
 """

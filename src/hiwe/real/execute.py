@@ -7,8 +7,11 @@ path point checked (:meth:`hiwe.real.piper.PiperArm.check_path`). Only then are 
 keeps the joints under ``speed_fraction`` of the speed limit. A plan with one bad waypoint sends nothing.
 
 With a :class:`~hiwe.real.collision.PathChecker` (the sensor world's cloud above the table) every path point's links are
-checked against the scene before anything is sent; the paths are not re-planned around obstacles (a colliding plan
-is refused). The safety box, the joint limits and the speed limits bound the arm in any case.
+checked against the scene before anything is sent. A free-space move (a waypoint not ``linear``) whose straight
+joint path brings a link into the scene is re-planned between the same joints with OMPL's RRTConnect in the Piper's
+joint box (within the guard's margin; ``replan``); a linear move is a straight line by contract and is not. A move
+still colliding is refused, and the plan with it. The safety box, the joint limits and the speed limits bound the arm
+in any case.
 
 Orientation: a waypoint's ``approach`` and ``yaw_deg`` give the TCP rotation of
 :func:`hiwe.geometry.rotations.gripper_rotation` (columns: finger-closing axis, y, approach); the Piper's TCP frame
@@ -24,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hiwe.errors import ConfigError, IKError, SafetyError
+from hiwe.errors import ConfigError, IKError, MotionPlanningError, SafetyError
 from hiwe.geometry.rotations import gripper_rotation
 from hiwe.real.piper import PiperArm
 from hiwe.types import GripperCommand, Plan, Waypoint
@@ -51,13 +54,18 @@ class RealMotionConfig:
     object; without it the arm lifts away before it holds)"""
     closing_axis: str = "x"
     """the TCP frame's axis the fingers close along: x or y"""
+    replan: bool = True
+    """re-plan a free-space move whose straight joint path meets the scene (RRTConnect; needs the sensor world)"""
+    replan_timeout_s: float = 1.0
+    """RRTConnect's time budget per move, wall seconds"""
 
     def __post_init__(self) -> None:
         if self.closing_axis not in ("x", "y"):
             raise ConfigError(f"closing_axis must be 'x' or 'y', got {self.closing_axis!r}")
         if not (0 < self.speed_fraction <= 1 and self.step_rad > 0 and self.linear_step_m > 0
-                and self.gripper_s >= 0):
-            raise ConfigError("step_rad and linear_step_m must be > 0, gripper_s >= 0 and speed_fraction in (0, 1]")
+                and self.gripper_s >= 0 and self.replan_timeout_s > 0):
+            raise ConfigError("step_rad, linear_step_m and replan_timeout_s must be > 0, gripper_s >= 0 and "
+                              "speed_fraction in (0, 1]")
 
 
 def tcp_target(wp: Waypoint, current: np.ndarray, cfg: RealMotionConfig) -> np.ndarray:
@@ -202,12 +210,55 @@ def prepare_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None,
     arm.guard.check_gripper(cfg.open_width_m, 0.0)
     arm.guard.check_gripper(cfg.close_width_m, cfg.effort)
     steps = plan_joint_paths(arm, plan, cfg, arm.start_joints())
+    if checker is not None and cfg.replan:
+        steps = _around_the_scene(arm, plan, steps, checker, cfg)
     paths = [s for s in steps if not isinstance(s, GripperCommand)]
     if paths:
         arm.check_path(np.concatenate(paths))
         if checker is not None:
             checker.check(np.concatenate(paths))
     return steps
+
+
+class ReplannedPath(np.ndarray):
+    """A joint path (N, 6) radians that RRTConnect re-planned around the scene (a plain array otherwise)."""
+
+
+def _around_the_scene(arm: PiperArm, plan: Plan, steps: list, checker, cfg: RealMotionConfig) -> list:
+    """``steps`` with every free-space path that meets the scene re-planned between its end joints (see the module
+    docstring); linear paths and clear ones unchanged.
+
+    Raises:
+        MotionPlanningError: a free-space move that meets the scene and that RRTConnect cannot route around it.
+    """
+    from hiwe.motion.planner import rrtconnect
+
+    kin = guarded_kinematics(arm)
+    lo, hi = kin.limits[:, 0], kin.limits[:, 1]
+
+    def valid(q: np.ndarray) -> bool:
+        return bool(np.all(q >= lo) and np.all(q <= hi)) and checker.collision(q) is None
+
+    out, q = [], np.asarray(arm.start_joints(), dtype=float)
+    for n, (step, path) in enumerate(zip(plan.steps, steps, strict=True)):
+        if isinstance(path, GripperCommand):
+            out.append(path)
+            continue
+        if not step.linear and not all(checker.collision(p) is None for p in path):
+            verts = (rrtconnect(valid, kin.limits, q, path[-1], timeout_s=cfg.replan_timeout_s, seed=n,
+                                resolution=cfg.step_rad / 2) if valid(q) and valid(path[-1]) else None)
+            new = None if verts is None else _densify(list(verts), cfg.step_rad)
+            if new is None or not all(valid(p) for p in new):
+                try:
+                    checker.check(path)
+                except MotionPlanningError as e:
+                    raise MotionPlanningError(f"move {n + 1} of the plan: {e}; no way around it (RRTConnect, "
+                                              f"{cfg.replan_timeout_s:g} s)") from None
+                raise MotionPlanningError(f"move {n + 1} of the plan meets the scene")  # collision() said so
+            path = new.view(ReplannedPath)
+        out.append(path)
+        q = path[-1]
+    return out
 
 
 def send_plan(arm: PiperArm, steps: list, cfg: RealMotionConfig | None = None) -> list[dict]:
@@ -229,8 +280,9 @@ def send_plan(arm: PiperArm, steps: list, cfg: RealMotionConfig | None = None) -
             arm.sleep(cfg.gripper_s)
             records.append({"kind": s.value, "seconds": cfg.gripper_s})
         else:
-            arm.follow(s, dt)
-            records.append({"kind": "move", "points": int(len(s)), "seconds": round(len(s) * dt, 3)})
+            arm.follow(np.asarray(s), dt)
+            records.append({"kind": "move", "points": int(len(s)), "seconds": round(len(s) * dt, 3)}
+                           | ({"replanned": True} if isinstance(s, ReplannedPath) else {}))
     return records
 
 
