@@ -45,25 +45,35 @@ def main() -> int:
     ap.add_argument("--data", default="outputs/pointing_data", help="the pointing dataset (hiwe data pointing)")
     ap.add_argument("--tasks", required=True, help="comma list of tasks to leave out, one run each")
     ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--text", default="hashed", choices=("hashed", "minilm+hashed"),
+                    help="the text encoder (the shipped checkpoint's: see its lite_pointer.json)")
+    ap.add_argument("--absent", type=float, default=0.25, help="hiwe train pointer --absent")
     ap.add_argument("--scenes", type=int, default=10, help="test scenes of the task per run")
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--output", default="outputs/lite_loto")
     ap.add_argument("--write", help="BENCHMARKS.md to update (section 'lite_loto')")
     a = ap.parse_args()
-    tasks = [t for t in a.tasks.split(",") if t]
+    if a.tasks == "all":
+        from hiwe.tasks import TASKS
+
+        tasks = list(TASKS.names())
+    else:
+        tasks = [t for t in a.tasks.split(",") if t]
+    zero_shot = []
     rows = ["| left out | pointer | " + " | ".join(CATS) + " |", "|---" * (len(CATS) + 2) + "|"]
     walls = []
     for task in tasks:
         t0 = time.perf_counter()
         out = Path(a.output) / task
         train_pointer(TrainPointerConfig(data=a.data, output_dir=str(out), steps=a.steps, val_every=a.steps,
-                                         exclude_tasks=(task,), progress=False),
+                                         exclude_tasks=(task,), progress=False, text=a.text, absent=a.absent),
                       command=f"hiwe train pointer --data {a.data} --output_dir {out} --steps {a.steps} "
-                              f"--exclude_tasks {task}")
+                              f"--exclude_tasks {task} --text {a.text} --absent {a.absent}")
         walls.append(time.perf_counter() - t0)
         loto = _score(task, str(out / "pointer.pt"), a.scenes, a.runs)
         full = _score(task, None, a.scenes, a.runs)
         model = next(c for c in loto if c not in (ORACLE_COLUMN, CHANCE_COLUMN))
+        zero_shot.append((loto[model]["all"]["mean"], full[model]["all"]["mean"]))
         for label, s, col in ((f"lite without {task} (zero-shot)", loto, model),
                               ("lite, shipped (trained with it)", full, model),
                               (ORACLE_COLUMN, loto, ORACLE_COLUMN), (CHANCE_COLUMN, loto, CHANCE_COLUMN)):
@@ -73,7 +83,8 @@ def main() -> int:
         "## Lite pointer, leave-one-task-out (`benchmarks/bench_lite_loto.py`)",
         "",
         f"Command: `python benchmarks/bench_lite_loto.py --data {a.data} --tasks {a.tasks} --steps {a.steps} "
-        f"--scenes {a.scenes} --runs {a.runs} --write BENCHMARKS.md` (commit {git_rev()}). Machine: {machine()}.",
+        f"--text {a.text} --absent {a.absent} --scenes {a.scenes} --runs {a.runs} --write BENCHMARKS.md` "
+        f"(commit {git_rev()}). Machine: {machine()}.",
         "",
         f"Each left-out task's model is trained for {a.steps} steps without that task's scenes (the shipped one "
         "trained longer, with them), then scored on the task's unseen test scenes (`hiwe point-eval --dataset "
@@ -83,6 +94,10 @@ def main() -> int:
         "that column says how far the lite pointer is from the paper's zero-shot claim.",
         "",
         *rows,
+        "",
+        f"Mean over the {len(tasks)} left-out tasks (all categories): zero-shot "
+        f"{sum(z for z, _ in zero_shot) / len(zero_shot):.1f} %, shipped (trained with the task) "
+        f"{sum(f for _, f in zero_shot) / len(zero_shot):.1f} %.",
         "",
         f"Training wall time per left-out task: {', '.join(f'{w / 60:.1f} min' for w in walls)}.",
     ])

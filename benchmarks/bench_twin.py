@@ -70,8 +70,8 @@ def main() -> None:
         "",
         f"Per episode: median {np.nanmedian(sim):.1f} simulated s, median {np.nanmedian(ep_wall):.1f} wall s; "
         f"whole run {wall / 60:.1f} min (resumed episodes not included). Episodes where an arm link (not a finger) "
-        f"touched the scene: {contacts} of {len(results)} (recorded, not a failure: the real cell has no collision "
-        "model yet).",
+        f"touched the scene: {contacts} of {len(results)} (recorded, not a failure; the path check keeps the links "
+        "1 cm from the cloud the camera saw before the motion, not from objects moved since, nor the palm).",
     ])
     print(body)
     if args.write:
