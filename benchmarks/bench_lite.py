@@ -55,11 +55,19 @@ def latency(checkpoint: str | None, threads: int, reps: int) -> dict:
     pointer = LitePointer(checkpoint, threads=threads)
     try:
         names = list(pointer.point(frame, instruction).points)
-        call, net = [], []
+        sentence = pointer.net.config.text != "hashed"
+        if sentence:
+            from hiwe.perception.lite.sentence import shared_encoder
+        call, fresh, net = [], [], []
         for _ in range(reps):
             t0 = time.perf_counter()
             pointer.point(frame, instruction)
             call.append(time.perf_counter() - t0)
+            if sentence:  # an instruction not seen before: the frozen sentence encoder runs too
+                shared_encoder().cache.clear()
+            t0 = time.perf_counter()
+            pointer.point(frame, instruction)
+            fresh.append(time.perf_counter() - t0)
             t0 = time.perf_counter()
             with torch.no_grad():
                 x = preprocess(frame.rgb, pointer.net.config.image_size)
@@ -70,7 +78,7 @@ def latency(checkpoint: str | None, threads: int, reps: int) -> dict:
     finally:
         torch.set_num_threads(before)
     ms = lambda a: (1000 * float(np.median(a)), 1000 * float(np.percentile(a, 90)))  # noqa: E731
-    return {"threads": threads, "call": ms(call), "net": ms(net), "names": len(names)}
+    return {"threads": threads, "call": ms(call), "fresh": ms(fresh), "net": ms(net), "names": len(names)}
 
 
 def absent_questions(checkpoint: str | None, scenes: int) -> dict:
@@ -165,8 +173,8 @@ def main() -> int:
         crow.append(f"| {split} | " + " | ".join(
             f"{_cell(s[lite_col].get(c))} ({s[lite_col][c]['samples_per_run']:.0f})" if c in s[lite_col] else "-"
             for c in cats) + " |")
-    lat_lines = [f"| {x['threads']} | {x['call'][0]:.1f} (p90 {x['call'][1]:.1f}) | {x['net'][0]:.1f} "
-                 f"(p90 {x['net'][1]:.1f}) |" for x in lat]
+    lat_lines = [f"| {x['threads']} | {x['call'][0]:.1f} (p90 {x['call'][1]:.1f}) | {x['fresh'][0]:.1f} (p90 "
+                 f"{x['fresh'][1]:.1f}) | {x['net'][0]:.1f} (p90 {x['net'][1]:.1f}) |" for x in lat]
     report = made.get("report", {})
     check = made.get("check", {})
     body = "\n".join([
@@ -209,11 +217,13 @@ def main() -> int:
         f"presence {absent['presence']}).",
         "",
         "Inference on this CPU, put_block front view 256 x 256, ms per image (median of "
-        f"{a.reps}; `call` = `LitePointer.point`: relevance, heatmaps, points, answer text; `net` = the network's "
-        "forward pass):",
+        f"{a.reps}; `call` = `LitePointer.point`: relevance, heatmaps, points, answer text, the instruction's "
+        "sentence embedding cached from an earlier call; `new instruction` = the same with the embedding computed "
+        "(the frozen sentence encoder's forward pass, when the checkpoint uses it); `net` = the network's forward "
+        "pass):",
         "",
-        "| torch threads | call | net |",
-        "|---|---|---|",
+        "| torch threads | call | new instruction | net |",
+        "|---|---|---|---|",
         *lat_lines,
         "",
         f"Point-eval wall time: {t_eval / 60:.1f} min (scene generation and all three columns).",
