@@ -3,7 +3,7 @@ name it knows, whether the instruction asks for it and where it is in the image.
 
 - **Text** (:class:`TextEncoder`): words and character trigrams of the lower-cased text hashed into
   ``text_buckets`` buckets, an embedding bag (mean), trained from scratch on the generated instructions with word
-  dropout; with ``text="minilm+hashed"`` (an option, not the shipped checkpoint's) plus a learned projection of
+  dropout; with ``text="minilm+hashed"`` (the shipped checkpoint's since data v3) plus a learned projection of
   the text's frozen pretrained sentence embedding (all-MiniLM-L6-v2, :mod:`hiwe.perception.lite.sentence`), so
   that a paraphrase is understood through what the pretrained encoder knows of its words, not only through the
   words and trigrams it shares with the training phrasings. In training the hashed part of a row is then dropped

@@ -63,8 +63,8 @@ class TrainPointerConfig:
     stride: int = 4
     """heatmap stride, pixels (4 or 8)"""
     text: Literal["hashed", "minilm+hashed"] = "hashed"
-    """text encoder: hashed words and trigrams (trained from scratch; the shipped checkpoint's), or those plus the
-    frozen pretrained sentence embedding all-MiniLM-L6-v2 (shipped offline by the vlm extra; docs/pointing.md)"""
+    """text encoder: hashed words and trigrams (trained from scratch), or those plus the frozen pretrained sentence
+    embedding all-MiniLM-L6-v2 (shipped offline by the vlm extra; the shipped checkpoint's; docs/pointing.md)"""
     word_dropout: float = 0.2
     """probability of dropping each instruction word in training"""
     questions: int = 64
