@@ -248,8 +248,10 @@ def test_combo_exclusion(samples):
     kw = {"split": "test", "scenes": 2, "image_size": SIZE, "heldout_combos": held}
     every = list(generate_pointing(["put_block"], **kw))
     kept = list(generate_pointing(["put_block"], exclude_heldout_combos=True, **kw))
-    only = list(generate_pointing(["put_block"], only_heldout_combos=True, **kw))
-    assert only and kept and len(only) + len(kept) == len(every)
+    dropped = Counter()
+    only = list(generate_pointing(["put_block"], only_heldout_combos=True, stats=dropped, **kw))
+    # the combo split drops the colour-alone expressions of held-out pairs (it asks for colour and kind together)
+    assert only and kept and len(only) + len(kept) + dropped["combo_colour_alone"] == len(every)
     assert all(s.tags["combo"] == "heldout" and "block" in s.targets for s in only)
     assert all(s.tags["combo"] == "seen" and "block" not in s.targets for s in kept)
     assert combo_pairs(["block", "target"], {"block": "red", "target": "green"}, ("block", "target")) == held | {
@@ -297,9 +299,41 @@ def test_train_phrasings_share_no_heldout_words():
     assert set(_SYNONYMS["test"].values()).isdisjoint(words)
 
 
-def test_train_phrasing_names_a_colour_alone_only_when_it_is_unique():
-    out = list(generate_pointing(["pick_and_lift"], split="train", scenes=2, image_size=SIZE))
-    alone = [s for s in out if s.category == "color" and re.search(r"\b(object|thing|one)\b", s.instruction)]
-    assert alone and all(_template_of(s.instruction, "train") for s in alone)
-    held = list(generate_pointing(["pick_and_lift"], split="test", scenes=2, image_size=SIZE, phrasing="heldout"))
-    assert not [s for s in held if s.category == "color" and re.search(r"\b(object|item)\b", s.instruction)]
+def _frame_of(objects: dict[str, tuple[int, int]]):
+    """A 64 x 64 frame with one 8 x 8 square per entity at its (row, column) corner, 1 m away."""
+    from hiwe.types import CameraFrame
+
+    seg = np.full((64, 64), -1, np.int32)
+    for i, (r, c) in enumerate(objects.values()):
+        seg[r:r + 8, c:c + 8] = i
+    return CameraFrame(name="front", rgb=np.zeros((64, 64, 3), np.uint8), depth=np.ones((64, 64), np.float32),
+                       K=np.eye(3), T_world_camera=np.eye(4), segmentation=seg,
+                       id_to_name=dict(enumerate(objects)))
+
+
+def test_a_colour_alone_is_named_only_when_no_other_object_in_view_has_it():
+    from hiwe.perception.refer import scene_samples
+
+    frame = _frame_of({"block": (4, 4), "jar": (4, 40), "target": (40, 20)})
+    colors = {"block": "lime", "jar": "lime", "target": "red"}
+
+    def alone(split: str) -> set[str]:
+        out = scene_samples(frame, colors, ["block"], split, np.random.default_rng(0), "synthetic", min_area=10)
+        return {s.target for s in out if not s.names_kind}
+
+    assert alone("train") == {"target"}  # the lime block and the lime jar share their colour
+    assert alone("test") == set()  # held-out phrasings never name a colour alone
+    out = scene_samples(frame, colors, ["block"], "train", np.random.default_rng(0), "synthetic", min_area=10)
+    assert all(_template_of(s.instruction, "train") and s.category == "color" for s in out if not s.names_kind)
+
+
+def test_the_combo_split_asks_for_colour_and_kind_together():
+    stats = Counter()
+    combo = list(generate_pointing(["pick_and_lift", "put_block", "open_jar"], split="test", scenes=3, image_size=SIZE,
+                                   only_heldout_combos=True, stats=stats))
+    train_like = list(generate_pointing(["pick_and_lift", "put_block", "open_jar"], split="test", scenes=3,
+                                        image_size=SIZE, only_heldout_combos=False, exclude_heldout_combos=False))
+    assert stats["combo_colour_alone"] > 0  # there were some, and they were dropped
+    alone = re.compile(r"\b(object|thing|one)\b")
+    assert not [s for s in combo if s.category == "color" and alone.search(s.instruction)]
+    assert [s for s in train_like if s.category == "color" and alone.search(s.instruction)]

@@ -89,6 +89,7 @@ class ReferringSample:
         targets: for a question about several objects (a task instruction): object name -> (H, W) bool mask;
             the sample is then scored per named object (:func:`hiwe.perception.benchmark.score_sample`), ``mask``
             is their union and ``target`` the first. None: one object, ``mask``.
+        names_kind: False for an expression that names the colour alone ("the lime one": the train phrasing only).
     """
 
     frame: CameraFrame
@@ -99,6 +100,7 @@ class ReferringSample:
     category: str
     source: str
     targets: dict[str, np.ndarray] | None = None
+    names_kind: bool = True
 
 
 @dataclass(frozen=True)
@@ -167,10 +169,10 @@ def scene_samples(frame: CameraFrame, colors: dict[str, str], relevant: Sequence
     w = frame.size[0]
     out: list[ReferringSample] = []
 
-    def add(obj: _Obj, category: str, expression: str) -> None:
+    def add(obj: _Obj, category: str, expression: str, names_kind: bool = True) -> None:
         out.append(ReferringSample(frame=frame, expression=expression,
                                    instruction=INSTRUCTION.format(expression=expression), mask=obj.mask,
-                                   target=obj.entity, category=category, source=source))
+                                   target=obj.entity, category=category, source=source, names_kind=names_kind))
 
     for o in objs:
         same = [p for p in objs if p.noun == o.noun]
@@ -180,7 +182,7 @@ def scene_samples(frame: CameraFrame, colors: dict[str, str], relevant: Sequence
             add(o, "color", _phrase(rng, "color", split, noun=o.noun, color=o.color))
         if split == "train" and sum(p.color == o.color for p in objs) == 1:
             # the colour without the kind ("the lime one"): colour learnt apart from the kind it came with
-            add(o, "color", _phrase(rng, "color", split, noun="object", color=o.color))
+            add(o, "color", _phrase(rng, "color", split, noun="object", color=o.color), names_kind=False)
         group, noun = (same, o.noun) if len(same) >= 2 else (objs, "object")
         if len(group) < 2:
             continue

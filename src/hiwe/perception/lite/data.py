@@ -221,6 +221,9 @@ def _scene_samples(sc: _Scene, *, split: str, phrasing: str, look_name: str, ref
             stats["refer_color_unclear"] += 1
             continue
         tags = _combo_tags(base_tags, [r.target], sc.colors, sc.relevant, heldout_combos)
+        if only_heldout and not r.names_kind and tags["combo"] == "heldout":
+            stats["combo_colour_alone"] += 1  # the combo split asks for colour and kind together
+            continue
         if _wanted(tags, exclude_heldout, only_heldout, stats):
             stats["refer"] += 1
             yield PointingSample(image=sc.rgb, instruction=r.instruction, targets={r.target: r.mask}, kind="refer",
@@ -261,7 +264,8 @@ def generate_pointing(tasks: Sequence[str] | None = None, *, split: str = "train
         min_area: pixels an object needs to be an answer object.
         stats: when given, counts are added to it: ``scenes``, ``task``, ``refer`` samples, ``task_not_visible``
             (and per task ``task_not_visible:<task>``), ``dropped_combo``, ``refer_color_unclear`` (colour
-            expressions dropped: the object's colour is farther than :data:`COLOR_TOLERANCE` from its name).
+            expressions dropped: the object's colour is farther than :data:`COLOR_TOLERANCE` from its name),
+            ``combo_colour_alone`` (with ``only_heldout_combos``: expressions naming the colour alone, dropped).
     """
     from hiwe.tasks import TASKS
 
