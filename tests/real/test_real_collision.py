@@ -77,6 +77,7 @@ def test_a_free_move_that_meets_the_scene_is_replanned_around_it():
     assert records[2].get("replanned") and "replanned" not in records[1]
     qs = np.array([arm.sent[i]["q"] for i in range(len(arm.sent)) if "q" in arm.sent[i]])
     assert all(checker.collision(q) is None for q in qs)  # every joint target sent keeps the links clear
+    assert all(arm.guard.pose_problem(q) is None for q in qs)  # inside the guard's envelope (box, floor, limits)
     assert np.allclose(qs[-1], straight[2][-1])  # the same goal joints
     assert np.max(np.abs(np.diff(qs, axis=0))) <= RealMotionConfig().step_rad + 1e-9
 
@@ -89,7 +90,7 @@ def test_a_linear_move_is_never_replanned_and_a_goal_inside_the_scene_is_refused
         execute_plan(arm, parse_plan(linear, Workspace()), checker=PathChecker(wall))
     across = plan_joint_paths(arm, parse_plan(PLAN, Workspace()), RealMotionConfig(), arm.start_joints())[2]
     F = arm.kin.frames(across[-1])
-    with pytest.raises(MotionPlanningError, match="move 3 of the plan: .* no way around it"):
+    with pytest.raises(MotionPlanningError, match="move 3 of the plan: its goal joints already bring"):
         execute_plan(arm, parse_plan(PLAN, Workspace()), checker=PathChecker(_cube((F[3][:3, 3] + F[4][:3, 3]) / 2)))
     assert not _sent(sdk)
 
@@ -107,3 +108,20 @@ def _down(x: float, y: float, z: float) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = gripper_rotation(np.array([0.0, 0.0, -1.0]), 0.0), (x, y, z)
     return T
+
+
+def test_a_move_rrtconnect_cannot_route_is_refused_and_nothing_is_sent(monkeypatch):
+    arm, sdk = _arm()
+    monkeypatch.setattr("hiwe.motion.planner.rrtconnect", lambda *a, **kw: None)  # no path found in time
+    with pytest.raises(MotionPlanningError, match="move 3 of the plan: its straight joint path .* no way around it"):
+        execute_plan(arm, parse_plan(PLAN, Workspace()), checker=PathChecker(_sweep_wall(arm)))
+    assert not _sent(sdk)
+
+
+def test_a_stream_slower_than_the_watchdog_allows_is_refused_before_it_starts():
+    from hiwe.errors import SafetyError
+
+    arm, sdk = _arm()
+    with pytest.raises(SafetyError, match="watchdog"):  # 0.08 rad at 0.25 x 0.6 rad/s: a point every 0.53 s
+        execute_plan(arm, parse_plan(PLAN, Workspace()), RealMotionConfig(step_rad=0.08, speed_fraction=0.25))
+    assert not _sent(sdk)

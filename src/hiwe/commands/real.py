@@ -204,9 +204,9 @@ def _live_camera_for_the_arm(camera: str, dry_run: bool) -> None:
     """Refuse the real arm with replayed frames: it would act on (or calibrate against) views that are not of it.
 
     Raises:
-        ConfigError: ``--dry_run False`` with ``--camera replay:DIR``.
+        ConfigError: ``--dry_run False`` with any camera but ``realsense`` (``replay:DIR``).
     """
-    if not dry_run and camera.startswith("replay:"):
+    if not dry_run and camera != "realsense":
         raise ConfigError("--dry_run False needs the live camera (--camera realsense): replayed frames do not show "
                           "where the real arm and the objects are now; replay them with a dry run")
 

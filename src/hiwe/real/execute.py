@@ -207,6 +207,11 @@ def prepare_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None,
     lim = arm.guard.limits
     if cfg.step_rad > lim.max_joint_step_rad:
         raise SafetyError(f"motion step {cfg.step_rad} rad is over the safety step limit {lim.max_joint_step_rad}")
+    dt = cfg.step_rad / (cfg.speed_fraction * lim.max_joint_speed_rad_s)
+    if dt > 0.8 * lim.watchdog_s:
+        raise SafetyError(f"streaming one point every {dt:.2f} s (step_rad / (speed_fraction x the speed limit)) "
+                          f"leaves too little of the {lim.watchdog_s:g} s watchdog: a smaller --motion.step_rad or a "
+                          f"larger --motion.speed_fraction")
     arm.guard.check_gripper(cfg.open_width_m, 0.0)
     arm.guard.check_gripper(cfg.close_width_m, cfg.effort)
     steps = plan_joint_paths(arm, plan, cfg, arm.start_joints())
@@ -226,18 +231,20 @@ class ReplannedPath(np.ndarray):
 
 def _around_the_scene(arm: PiperArm, plan: Plan, steps: list, checker, cfg: RealMotionConfig) -> list:
     """``steps`` with every free-space path that meets the scene re-planned between its end joints (see the module
-    docstring); linear paths and clear ones unchanged.
+    docstring); linear paths and clear ones unchanged. Re-planned poses are also kept inside the guard's envelope
+    (joint limits less the margin, the TCP in the box, link origins above its floor) and densified so that no
+    joint moves more than ``step_rad`` and the TCP no more than the guard's TCP step between points.
 
     Raises:
-        MotionPlanningError: a free-space move that meets the scene and that RRTConnect cannot route around it.
+        MotionPlanningError: a free-space move that meets the scene and that RRTConnect cannot route around it, or
+            whose start or goal joints are themselves in the scene.
     """
     from hiwe.motion.planner import rrtconnect
 
-    kin = guarded_kinematics(arm)
-    lo, hi = kin.limits[:, 0], kin.limits[:, 1]
+    kin, guard = guarded_kinematics(arm), arm.guard
 
     def valid(q: np.ndarray) -> bool:
-        return bool(np.all(q >= lo) and np.all(q <= hi)) and checker.collision(q) is None
+        return guard.pose_problem(q) is None and checker.collision(q) is None
 
     out, q = [], np.asarray(arm.start_joints(), dtype=float)
     for n, (step, path) in enumerate(zip(plan.steps, steps, strict=True)):
@@ -245,20 +252,37 @@ def _around_the_scene(arm: PiperArm, plan: Plan, steps: list, checker, cfg: Real
             out.append(path)
             continue
         if not step.linear and not all(checker.collision(p) is None for p in path):
-            verts = (rrtconnect(valid, kin.limits, q, path[-1], timeout_s=cfg.replan_timeout_s, seed=n,
-                                resolution=cfg.step_rad / 2) if valid(q) and valid(path[-1]) else None)
-            new = None if verts is None else _densify(list(verts), cfg.step_rad)
+            for end, qe in (("start", q), ("goal", path[-1])):
+                if checker.collision(qe) is not None:
+                    raise MotionPlanningError(f"move {n + 1} of the plan: its {end} joints already bring an arm link "
+                                              "into the scene (nothing to re-plan around): nothing was sent")
+            verts = rrtconnect(valid, kin.limits, q, path[-1], timeout_s=cfg.replan_timeout_s, seed=n,
+                               resolution=cfg.step_rad / 2)
+            new = None if verts is None else _fine(kin, verts, cfg.step_rad, guard.limits.max_tcp_step_m)
             if new is None or not all(valid(p) for p in new):
-                try:
-                    checker.check(path)
-                except MotionPlanningError as e:
-                    raise MotionPlanningError(f"move {n + 1} of the plan: {e}; no way around it (RRTConnect, "
-                                              f"{cfg.replan_timeout_s:g} s)") from None
-                raise MotionPlanningError(f"move {n + 1} of the plan meets the scene")  # collision() said so
+                raise MotionPlanningError(f"move {n + 1} of the plan: its straight joint path brings an arm link "
+                                          f"into the scene and RRTConnect found no way around it in "
+                                          f"{cfg.replan_timeout_s:g} s: nothing was sent")
             path = new.view(ReplannedPath)
         out.append(path)
         q = path[-1]
     return out
+
+
+def _fine(kin, verts: np.ndarray, step_rad: float, tcp_step_m: float) -> np.ndarray:
+    """(N, 6) joints through the path vertices ``verts[1:]`` from ``verts[0]`` (excluded): no joint changes more
+    than ``step_rad`` and the TCP moves at most 90 % of ``tcp_step_m`` between consecutive points."""
+    out = []
+    for a, b in zip(verts[:-1], verts[1:]):
+        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / step_rad)))
+        while True:
+            seg = a + (b - a) * (np.arange(1, n + 1)[:, None] / n)
+            tcp = np.array([kin.fk(x)[:3, 3] for x in np.vstack([a, seg])])
+            if np.max(np.linalg.norm(np.diff(tcp, axis=0), axis=1)) <= 0.9 * tcp_step_m or n > 1000:
+                break
+            n *= 2
+        out.append(seg)
+    return np.concatenate(out)
 
 
 def send_plan(arm: PiperArm, steps: list, cfg: RealMotionConfig | None = None) -> list[dict]:

@@ -115,26 +115,18 @@ class SafetyGuard:
         if q.shape != (6,) or not np.all(np.isfinite(q)):
             raise SafetyError(f"joint target must be 6 finite radians, got {q.tolist()}")
         if not self.kin.within_limits(q, lim.joint_margin_rad):
-            bad = [i + 1 for i in range(6) if not (self.kin.limits[i, 0] + lim.joint_margin_rad <= q[i]
-                                                     <= self.kin.limits[i, 1] - lim.joint_margin_rad)]
-            raise SafetyError(f"joint target {np.round(q, 4).tolist()} rad is outside the limits of joint(s) {bad}")
+            raise SafetyError(self.pose_problem(q))
         ref = self.last_q if self.last_q is not None else np.asarray(q_now, dtype=float).reshape(6)
         step = float(np.max(np.abs(q - ref)))
         if step > lim.max_joint_step_rad:
             raise SafetyError(f"a joint would move {step:.3f} rad in one command (limit {lim.max_joint_step_rad})")
-        frames = self.kin.frames(q)
-        tcp = frames[-1][:3, 3]
-        moved = float(np.linalg.norm(tcp - self.kin.fk(ref)[:3, 3]))
+        moved = float(np.linalg.norm(self.kin.fk(q)[:3, 3] - self.kin.fk(ref)[:3, 3]))
         if moved > lim.max_tcp_step_m:
             raise SafetyError(f"the TCP would move {moved * 1000:.1f} mm in one command "
                               f"(limit {lim.max_tcp_step_m * 1000:.0f} mm)")
-        if not self.inside_box(tcp):
-            raise SafetyError(f"joint target {np.round(q, 4).tolist()} puts the TCP at {np.round(tcp, 4).tolist()} m, "
-                              f"outside the safety box {list(lim.box_low)} .. {list(lim.box_high)}")
-        low_link = min(float(T[2, 3]) for T in frames[2:-1])  # elbow, wrist and flange origins
-        if low_link < lim.box_low[2]:
-            raise SafetyError(f"joint target {np.round(q, 4).tolist()} puts a link origin at z = {low_link:.3f} m, "
-                              f"below the box floor {lim.box_low[2]} m")
+        problem = self.pose_problem(q)
+        if problem is not None:
+            raise SafetyError(problem)
         now = self.clock()
         if self.last_t is not None and step > 0:
             dt = now - self.last_t
@@ -143,6 +135,27 @@ class SafetyGuard:
                                   f"(limit {lim.max_joint_speed_rad_s} rad/s)")
         self.last_q, self.last_t = q.copy(), now
         return q
+
+    def pose_problem(self, q: np.ndarray) -> str | None:
+        """What is wrong with joints ``q`` (6,) radians as a pose, whatever came before (no state is read or
+        changed): outside the joint limits less the margin, the TCP outside the box, or a link origin (elbow, wrist,
+        flange) below the box floor; None when nothing is."""
+        lim = self.limits
+        q = np.asarray(q, dtype=float).reshape(6)
+        if not self.kin.within_limits(q, lim.joint_margin_rad):
+            bad = [i + 1 for i in range(6) if not (self.kin.limits[i, 0] + lim.joint_margin_rad <= q[i]
+                                                     <= self.kin.limits[i, 1] - lim.joint_margin_rad)]
+            return f"joint target {np.round(q, 4).tolist()} rad is outside the limits of joint(s) {bad}"
+        frames = self.kin.frames(q)
+        tcp = frames[-1][:3, 3]
+        if not self.inside_box(tcp):
+            return (f"joint target {np.round(q, 4).tolist()} puts the TCP at {np.round(tcp, 4).tolist()} m, "
+                    f"outside the safety box {list(lim.box_low)} .. {list(lim.box_high)}")
+        low_link = min(float(T[2, 3]) for T in frames[2:-1])  # elbow, wrist and flange origins
+        if low_link < lim.box_low[2]:
+            return (f"joint target {np.round(q, 4).tolist()} puts a link origin at z = {low_link:.3f} m, below the "
+                    f"box floor {lim.box_low[2]} m")
+        return None
 
     def check_gripper(self, width_m: float, effort: float) -> tuple[float, float]:
         """The gripper command (stroke metres, effort N*m) as it may be sent.
