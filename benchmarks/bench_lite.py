@@ -4,10 +4,11 @@ floor, inference latency on this CPU (one thread and two), model size and how th
     python benchmarks/bench_lite.py --scenes 10 --runs 3 --write BENCHMARKS.md
 
 Point accuracy is ``hiwe point-eval --dataset pointing --split S --pointer.backend lite --scenes N --runs R`` for
-each test split S (test seeds, held-out phrasings, held-out colour-object pairs, held-out appearance): every run
-renders its own scenes (test seeds, runs 1 .. R; run 0 is the test split the checkpoint was validated on), 256 x 256
-front camera, all 14 tasks; per category (task instructions scored per named object, referring expressions by
-name / colour / position). Writes section ``lite`` of BENCHMARKS.md.
+each test split S (test seeds, held-out phrasings, held-out colour-object pairs, held-out appearance, held-out
+appearance with held-out textures and clutter objects): every run renders its own scenes (test seeds, runs
+1 .. R; run 0 is the test split the checkpoint was validated on), 256 x 256 front camera, all 14 tasks; per
+category (task instructions scored per named object, referring expressions by name / colour / position). Writes
+section ``lite`` of BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ from hiwe.perception.cli import CHANCE_COLUMN, ORACLE_COLUMN, PointEvalConfig, p
 from hiwe.perception.config import LitePointerConfig, PointerConfig  # noqa: E402
 
 SPLITS = {"test_seeds": "unseen seeds", "test_phrasing": "unseen phrasings", "test_combo": "unseen colour-object pairs",
-          "test_appearance": "unseen appearance"}
-GOALS = {"test_seeds": 95, "test_phrasing": 90, "test_combo": 90, "test_appearance": 85}
+          "test_appearance": "unseen appearance",
+          "test_clutter": "unseen appearance, with unseen textures and clutter objects"}
+GOALS = {"test_seeds": 95, "test_phrasing": 90, "test_combo": 90, "test_appearance": 85, "test_clutter": 85}
 
 
 def _cell(st: dict | None) -> str:

@@ -265,7 +265,7 @@ def test_combo_exclusion(samples):
 def test_build_pointing_dataset(tmp_path):
     dirs = build_pointing_dataset(tmp_path, scenes_per_task=1, image_size=64, version="v0", progress=False,
                                   tasks=["sort_mustard"])
-    assert set(dirs) == {"train", "test_seeds", "test_phrasing", "test_combo", "test_appearance"}
+    assert set(dirs) == {"train", "test_seeds", "test_phrasing", "test_combo", "test_appearance", "test_clutter"}
     index = json.loads((tmp_path / "index.json").read_text())
     for name, d in dirs.items():
         got = read_dataset(d, strict=True)
@@ -275,6 +275,9 @@ def test_build_pointing_dataset(tmp_path):
     assert tags["train"] == {(("appearance", "train"), ("combo", "seen"), ("phrasing", "train"), ("seeds", "train"))}
     assert tags["test_appearance"] == {(("appearance", "heldout"), ("combo", "seen"), ("phrasing", "train"),
                                         ("seeds", "test"))}
+    assert tags["test_clutter"] == {(("appearance", "heldout_textured"), ("combo", "seen"), ("phrasing", "train"),
+                                     ("seeds", "test"))}
+    assert index["look"] == "plain"
     assert tags["test_phrasing"] == {(("appearance", "train"), ("combo", "seen"), ("phrasing", "heldout"),
                                       ("seeds", "test"))}
     assert not tags["test_combo"]  # sort_mustard shows no held-out combo: an empty, readable split
@@ -325,6 +328,25 @@ def test_a_colour_alone_is_named_only_when_no_other_object_in_view_has_it():
     assert alone("test") == set()  # held-out phrasings never name a colour alone
     out = scene_samples(frame, colors, ["block"], "train", np.random.default_rng(0), "synthetic", min_area=10)
     assert all(_template_of(s.instruction, "train") and s.category == "color" for s in out if not s.names_kind)
+
+
+def test_clutter_is_a_competitor_never_an_answer():
+    frame = _frame_of({"block": (4, 30), "target": (40, 40), "clutter 0": (20, 2)})
+
+    def expressions(clutter_color: str) -> list:
+        from hiwe.perception.refer import scene_samples
+
+        colors = {"block": "lime", "target": "red", "clutter 0": clutter_color}
+        return scene_samples(frame, colors, ["block", "target"], "train", np.random.default_rng(0), "synthetic",
+                             min_area=10)
+
+    teal, lime = expressions("teal"), expressions("lime")
+    assert not [s for s in teal + lime if s.target.startswith("clutter")]
+    assert "block" in {s.target for s in teal if not s.names_kind}  # "the lime one": no other lime thing
+    assert "block" not in {s.target for s in lime if not s.names_kind}  # a lime clutter object makes it ambiguous
+    # "the leftmost object" is the clutter, so neither task object is called the leftmost
+    left = [s for s in teal if s.category == "position" and "left" in s.expression and "object" in s.expression]
+    assert not left
 
 
 def test_the_combo_split_asks_for_colour_and_kind_together():

@@ -23,8 +23,15 @@ class PointingDataConfig:
     """rendered image size, pixels"""
     version: str = "v1"
     """data version recorded in every manifest (and in checkpoints trained on it)"""
+    look: str = "plain"
+    """training appearance: plain (colours, light, camera jitter, noise: the shipped checkpoint's) or textured (plus
+    table and floor textures and clutter objects); test_appearance and test_clutter are held out either way"""
 
     def __post_init__(self) -> None:
+        from hiwe.perception.lite.data import TRAIN_LOOKS
+
+        if self.look not in TRAIN_LOOKS:
+            raise ConfigError(f"--look must be one of {', '.join(TRAIN_LOOKS)}, got {self.look!r}")
         if self.scenes < 1 or self.test_scenes < 0 or self.image_size < 32:
             raise ConfigError(f"--scenes must be >= 1, --test_scenes >= 0 and --image_size >= 32, got {self.scenes}, "
                               f"{self.test_scenes}, {self.image_size}")
@@ -39,7 +46,7 @@ def cmd_data_pointing(cfg: PointingDataConfig) -> int:
     from hiwe.perception.lite.data import build_pointing_dataset
 
     out = build_pointing_dataset(cfg.output_dir, scenes_per_task=cfg.scenes, image_size=cfg.image_size,
-                                 version=cfg.version, test_scenes_per_task=cfg.n_test_scenes())
+                                 version=cfg.version, test_scenes_per_task=cfg.n_test_scenes(), look=cfg.look)
     print(f"pointing dataset written to {out}")
     return 0
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hiwe.errors import ConfigError
+from hiwe.sim.world import CLUTTER_PREFIX
 from hiwe.tasks.colors import COLORS
 from hiwe.types import CameraFrame
 
@@ -111,6 +112,7 @@ class _Obj:
     mask: np.ndarray
     u: float
     depth: float
+    target: bool = True
 
 
 def color_name(rgba: np.ndarray) -> str:
@@ -145,7 +147,9 @@ def scene_samples(frame: CameraFrame, colors: dict[str, str], relevant: Sequence
     Args:
         frame: the view, with segmentation.
         colors: entity -> colour name.
-        relevant: the task's relevant objects (to name distractors' kind).
+        relevant: the task's relevant objects (to name distractors' kind). Clutter entities (``clutter 0``, ...:
+            the data generator's distractors, :data:`hiwe.sim.world.CLUTTER_PREFIX`) are never named but count as
+            competitors: "the lime one" needs no lime clutter, "the leftmost object" no clutter further left.
         split: ``train`` or ``test`` (phrasings).
         rng: chooses among phrasings and position relations.
         source: recorded in each sample.
@@ -165,7 +169,8 @@ def scene_samples(frame: CameraFrame, colors: dict[str, str], relevant: Sequence
         vv, uu = np.nonzero(m)
         d = frame.depth[vv, uu]
         objs.append(_Obj(ent, _noun(ent, relevant), colors[ent], m, float(uu.mean()),
-                         float(np.nanmedian(d)) if np.isfinite(d).any() else np.nan))
+                         float(np.nanmedian(d)) if np.isfinite(d).any() else np.nan,
+                         target=not ent.startswith(CLUTTER_PREFIX + " ")))
     w = frame.size[0]
     out: list[ReferringSample] = []
 
@@ -175,6 +180,8 @@ def scene_samples(frame: CameraFrame, colors: dict[str, str], relevant: Sequence
                                    target=obj.entity, category=category, source=source, names_kind=names_kind))
 
     for o in objs:
+        if not o.target:
+            continue
         same = [p for p in objs if p.noun == o.noun]
         if len(same) == 1:
             add(o, "name", _phrase(rng, "name", split, noun=o.noun))

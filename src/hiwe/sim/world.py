@@ -70,6 +70,10 @@ class WorldConfig:
         cameras: which cameras to render.
         timestep: physics step, seconds.
         segmentation: render instance segmentation (needed by the oracle pointer and obstacle extraction).
+        clutter: extra, non-colliding "clutter" objects for the pointing-data generator's distractors: this many
+            of each shape of :data:`CLUTTER_SHAPES`, entities ``clutter 0``, ``clutter 1``, ... parked out of
+            sight at :data:`CLUTTER_PARK` (the appearance randomisation puts some on the table for one render,
+            :mod:`hiwe.perception.lite.appearance`). 0 (the default): none; episodes never have them.
     """
 
     image_size: int = 256
@@ -77,12 +81,23 @@ class WorldConfig:
     timestep: float = 0.002
     segmentation: bool = True
     grasp_mode: str = "friction"
+    clutter: int = 0
 
     def __post_init__(self) -> None:
-        if self.grasp_mode not in GRASP_MODES:
-            from hiwe.errors import ConfigError
+        from hiwe.errors import ConfigError
 
+        if self.grasp_mode not in GRASP_MODES:
             raise ConfigError(f"grasp_mode must be one of {GRASP_MODES}, got {self.grasp_mode!r}")
+        if not 0 <= int(self.clutter) <= 16:
+            raise ConfigError(f"clutter must be 0 .. 16 objects per shape, got {self.clutter}")
+
+
+#: Clutter objects' shapes (MuJoCo geom types), each built at :data:`CLUTTER_MAX_HALF` (half extents, m).
+CLUTTER_SHAPES: tuple[str, ...] = ("box", "cylinder", "sphere", "capsule", "ellipsoid")
+CLUTTER_PREFIX = "clutter"
+CLUTTER_MAX_HALF = 0.05
+#: Where parked clutter waits (world frame, m): far below the floor, in no camera's view.
+CLUTTER_PARK = np.array([0.0, 0.0, -5.0])
 
 
 @dataclass
@@ -184,8 +199,19 @@ class WorldBuilder:
         if entity not in self.graspable:
             self.graspable.append(entity)
 
+    def _add_clutter(self) -> None:
+        """``config.clutter`` static, non-colliding bodies of each shape, parked (see :class:`WorldConfig`)."""
+        k = 0
+        for shape in CLUTTER_SHAPES:
+            for _ in range(int(self.config.clutter)):
+                body = self.add_body(f"{CLUTTER_PREFIX} {k}", pos=list(CLUTTER_PARK + [0.2 * k, 0.0, 0.0]))
+                body.add_geom(name=f"{CLUTTER_PREFIX}/{k}", type=getattr(mujoco.mjtGeom, f"mjGEOM_{shape.upper()}"),
+                              size=[CLUTTER_MAX_HALF] * 3, contype=0, conaffinity=0, rgba=[0.5, 0.5, 0.5, 1])
+                k += 1
+
     def build(self) -> World:
         """Compile the spec into a :class:`World`."""
+        self._add_clutter()
         if self.config.grasp_mode == "attach":
             hand = self.spec.body(_HAND_BODY)
             hand.add_geom(name="attach_zone", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(ATTACH_HALF),

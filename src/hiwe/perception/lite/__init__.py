@@ -8,7 +8,9 @@ conversation format), :mod:`~hiwe.perception.lite.appearance` (scene appearance 
 from hiwe.perception.lite.appearance import (
     DEFAULT_APPEARANCE,
     HELDOUT_APPEARANCE,
+    HELDOUT_TEXTURED_APPEARANCE,
     TRAIN_APPEARANCE,
+    TRAIN_TEXTURED_APPEARANCE,
     AppearanceConfig,
     AppearanceDraw,
     apply_appearance,
@@ -19,8 +21,10 @@ from hiwe.perception.lite.data import (
     HELDOUT_COMBOS,
     HELDOUT_INSTRUCTIONS,
     POINTING_SPLITS,
+    TRAIN_LOOKS,
     build_pointing_dataset,
     generate_pointing,
+    pointing_splits,
 )
 from hiwe.perception.lite.samples import (
     TASK_QUESTION,
@@ -35,8 +39,10 @@ from hiwe.perception.lite.samples import (
 )
 
 __all__ = [
-    "DEFAULT_APPEARANCE", "HELDOUT_APPEARANCE", "HELDOUT_COMBOS", "HELDOUT_INSTRUCTIONS", "POINTING_SPLITS",
-    "TASK_QUESTION", "TRAIN_APPEARANCE", "AppearanceConfig", "AppearanceDraw", "DatasetWriter", "PointingSample",
+    "DEFAULT_APPEARANCE", "HELDOUT_APPEARANCE", "HELDOUT_COMBOS", "HELDOUT_INSTRUCTIONS",
+    "HELDOUT_TEXTURED_APPEARANCE", "POINTING_SPLITS", "TASK_QUESTION", "TRAIN_APPEARANCE", "TRAIN_LOOKS",
+    "TRAIN_TEXTURED_APPEARANCE", "AppearanceConfig", "AppearanceDraw", "DatasetWriter", "PointingSample",
     "answer_points", "apply_appearance", "build_pointing_dataset", "generate_pointing", "iter_dataset",
-    "palettes_disjoint", "question", "randomized_appearance", "read_dataset", "read_manifest", "write_dataset",
+    "palettes_disjoint", "pointing_splits", "question", "randomized_appearance", "read_dataset", "read_manifest",
+    "write_dataset",
 ]

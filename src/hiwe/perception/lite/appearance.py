@@ -4,7 +4,7 @@ Applied to a :class:`~hiwe.sim.world.World` after ``env.reset(seed)`` and before
 
     with randomized_appearance(env.world, TRAIN_APPEARANCE, rng) as look:
         frame = env.world.render("front", segmentation=True)
-        rgb = look.noisy(frame.rgb)
+        rgb = look.finish(frame)        # textures (if any), then pixel noise
 
 What is randomised (the MuJoCo model is edited in place, then ``mj_forward``; every edited array is restored
 exactly on exit, also when the body raises, so nothing leaks into the next scene):
@@ -17,32 +17,50 @@ exactly on exit, also when the body raises, so nothing leaks into the next scene
 - the configured cameras' poses (``cam_pos``, ``cam_quat``): a shift of up to ``camera_jitter_mm`` per axis and
   a rotation of up to ``camera_jitter_deg`` about a random axis (the rendered frame's extrinsics follow, and the
   segmentation is rendered from the same pose, so labels stay exact);
-- Gaussian pixel noise on the rendered RGB (``rgb_noise``, 0-255 scale, clipped to uint8).
+- Gaussian pixel noise on the rendered RGB (``rgb_noise``, 0-255 scale, clipped to uint8);
+- with ``table_textures`` / ``floor_textures``: a procedural texture (:data:`TEXTURES`: wood grain, tiles,
+  speckle, checker, stripes, marble) on the table top's and the floor's pixels. The renderer draws flat colours, so
+  the texture is applied to the rendered image: each table pixel's world point (from its depth; floor pixels, which
+  carry no depth, from their ray's intersection with the floor plane) is looked up in the pattern, and the pixel's
+  shaded colour is scaled by ``1 + contrast * (2 t - 1)``, ``t`` in [0, 1] the pattern's value there. The pattern
+  is fixed to the surface (perspective-correct, occluded where objects cover it), not to the image;
+- with ``clutter``: distractor objects on the table (flat slabs and discs, spheres, lying capsules, ellipsoids of
+  random size, colour and yaw: shapes no task object has, so that "the block" or "the cup" stays unambiguous), at
+  free spots in view, away from every task object and the robot. They need a world built with
+  ``WorldConfig(clutter=n)`` (non-colliding bodies parked out of sight; entities ``clutter 0``, ...), are moved
+  onto the table for the render and parked again on exit. They are segmented like any entity but never an answer:
+  the referring generator counts them as competitors ("the lime one" only if no clutter is lime) and never names
+  them (:func:`hiwe.perception.refer.scene_samples`).
 
 What is NOT randomised (be aware when reading results on a held-out appearance split): the objects' own colours
-and sizes (the tasks draw those), textures (the world has none; the table stays a flat colour), extra
-distractor objects (they would need geometry at build time), shadows and reflections (the renderer has them off),
-camera intrinsics, motion blur, exposure curves, lens distortion and depth noise (see :mod:`hiwe.sim.sensors`
-for the depth camera's).
+and sizes (the tasks draw those), textures with relief or specular maps, shadows and reflections (the renderer has
+them off), camera intrinsics, motion blur, exposure curves, lens distortion and depth noise (see
+:mod:`hiwe.sim.sensors` for the depth camera's). Clutter never touches or occludes-by-contact the task objects
+(it stands apart, though it may hide part of one from the camera).
 
-The two presets are disjoint where it matters: :data:`TRAIN_APPEARANCE` and :data:`HELDOUT_APPEARANCE` share no
+The presets are disjoint where it matters: :data:`TRAIN_APPEARANCE` and :data:`HELDOUT_APPEARANCE` share no
 table or floor colour (palettes at least ``2 * jitter`` apart per channel, see :func:`palettes_disjoint`) and
 their light-intensity ranges do not overlap; the held-out one also tilts lights and moves the camera more.
-``DEFAULT_APPEARANCE`` (None) renders the scene as it is.
+:data:`TRAIN_TEXTURED_APPEARANCE` and :data:`HELDOUT_TEXTURED_APPEARANCE` are the two with textures and clutter
+added (disjoint texture patterns; the held-out one has more clutter and two more shapes). ``DEFAULT_APPEARANCE``
+(None) renders the scene as it is.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
 
 from hiwe.errors import ConfigError
+from hiwe.types import CameraFrame
 
 RGB = tuple[float, float, float]
+#: Procedural texture patterns (``plain``: none).
+TEXTURES: tuple[str, ...] = ("plain", "wood", "tiles", "speckle", "checker", "stripes", "marble")
 
 
 @dataclass(frozen=True)
@@ -59,6 +77,14 @@ class AppearanceConfig:
         camera_jitter_mm: largest shift of each camera along each axis, millimetres.
         camera_jitter_deg: largest rotation of each camera, degrees (uniform angle, random axis).
         rgb_noise: standard deviation of the Gaussian pixel noise added to the rendered RGB (0-255 scale).
+        table_textures, floor_textures: patterns (:data:`TEXTURES`) drawn from per scene for the table top and the
+            floor; empty: no texture.
+        texture_contrast: (lo, hi) contrast of the drawn texture, uniform.
+        texture_scale_m: (lo, hi) the pattern's period (tile, plank, stripe width), metres, uniform.
+        clutter: (lo, hi) number of clutter objects put on the table, uniform integer (needs a world built with
+            that many clutter bodies of each shape).
+        clutter_shapes: the shapes drawn (of :data:`hiwe.sim.world.CLUTTER_SHAPES`).
+        clutter_half_m: (lo, hi) clutter objects' largest half extent, metres.
     """
 
     name: str
@@ -70,8 +96,17 @@ class AppearanceConfig:
     camera_jitter_mm: float = 0.0
     camera_jitter_deg: float = 0.0
     rgb_noise: float = 0.0
+    table_textures: tuple[str, ...] = ()
+    floor_textures: tuple[str, ...] = ()
+    texture_contrast: tuple[float, float] = (0.1, 0.3)
+    texture_scale_m: tuple[float, float] = (0.04, 0.12)
+    clutter: tuple[int, int] = (0, 0)
+    clutter_shapes: tuple[str, ...] = ("box", "cylinder", "sphere")
+    clutter_half_m: tuple[float, float] = (0.02, 0.045)
 
     def __post_init__(self) -> None:
+        from hiwe.sim.world import CLUTTER_MAX_HALF, CLUTTER_SHAPES
+
         for label, pal in (("table_rgb", self.table_rgb), ("floor_rgb", self.floor_rgb)):
             a = np.asarray(pal, dtype=float)
             if a.ndim != 2 or a.shape[1] != 3 or len(a) == 0 or a.min() < 0 or a.max() > 1:
@@ -82,6 +117,25 @@ class AppearanceConfig:
         for label in ("color_jitter", "light_tilt_deg", "camera_jitter_mm", "camera_jitter_deg", "rgb_noise"):
             if getattr(self, label) < 0:
                 raise ConfigError(f"appearance {self.name}: {label} must be >= 0")
+        bad = [t for t in (*self.table_textures, *self.floor_textures) if t not in TEXTURES]
+        if bad:
+            raise ConfigError(f"appearance {self.name}: unknown texture(s) {', '.join(bad)}; known: "
+                              f"{', '.join(TEXTURES)}")
+        bad = [t for t in self.clutter_shapes if t not in CLUTTER_SHAPES]
+        if bad or not self.clutter_shapes:
+            raise ConfigError(f"appearance {self.name}: clutter_shapes must be some of {', '.join(CLUTTER_SHAPES)}")
+        checks = (("texture_contrast", self.texture_contrast, 0.0, 1.0), ("texture_scale_m", self.texture_scale_m,
+                  1e-3, 10.0), ("clutter", self.clutter, 0, 16), ("clutter_half_m", self.clutter_half_m, 5e-3,
+                  CLUTTER_MAX_HALF))
+        for label, (lo, hi), least, most in checks:
+            if not least <= lo <= hi <= most:
+                raise ConfigError(f"appearance {self.name}: {label} must be {least} <= lo <= hi <= {most}, "
+                                  f"got ({lo}, {hi})")
+
+    @property
+    def textured(self) -> bool:
+        """Whether a texture can be drawn (some pattern other than ``plain``)."""
+        return any(t != "plain" for t in (*self.table_textures, *self.floor_textures))
 
 
 #: Training appearance: wood, beige and grey tables, mid-grey floors, light intensity 0.8-1.15.
@@ -102,6 +156,19 @@ HELDOUT_APPEARANCE = AppearanceConfig(
     color_jitter=0.03, light_scale=(0.5, 0.7), light_tilt_deg=30.0, camera_jitter_mm=10.0, camera_jitter_deg=2.0,
     rgb_noise=4.0,
 )
+#: Training appearance with textures and clutter: :data:`TRAIN_APPEARANCE` plus wood / tiles / speckle (or plain)
+#: tables, speckle / tiles (or plain) floors, and 0-3 boxes, cylinders and spheres on the table.
+TRAIN_TEXTURED_APPEARANCE = replace(
+    TRAIN_APPEARANCE, name="train_textured", table_textures=("plain", "wood", "tiles", "speckle"),
+    floor_textures=("plain", "speckle", "tiles"), clutter=(0, 3), clutter_shapes=("box", "cylinder", "sphere"),
+)
+#: Held-out appearance with textures and clutter: :data:`HELDOUT_APPEARANCE` plus checker / stripes / marble tables
+#: and floors (patterns never trained on), and 2-5 clutter objects, capsules and ellipsoids among them.
+HELDOUT_TEXTURED_APPEARANCE = replace(
+    HELDOUT_APPEARANCE, name="heldout_textured", table_textures=("checker", "stripes", "marble"),
+    floor_textures=("checker", "stripes", "marble"), texture_contrast=(0.15, 0.35), clutter=(2, 5),
+    clutter_shapes=("box", "cylinder", "sphere", "capsule", "ellipsoid"),
+)
 #: As rendered: no randomisation.
 DEFAULT_APPEARANCE: AppearanceConfig | None = None
 
@@ -117,6 +184,37 @@ def palettes_disjoint(a: AppearanceConfig, b: AppearanceConfig) -> bool:
 
 
 @dataclass(frozen=True)
+class TextureDraw:
+    """One drawn surface texture.
+
+    Attributes:
+        pattern: one of :data:`TEXTURES`.
+        scale: the pattern's period, metres.
+        angle: the pattern's orientation about the world z axis, radians.
+        contrast: the brightness swing (pixel scaled by ``1 + contrast * (2 t - 1)``).
+        seed: seeds the pattern's noise lattice.
+    """
+
+    pattern: str
+    scale: float
+    angle: float
+    contrast: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class ClutterDraw:
+    """One clutter object put on the table: entity name, shape, world position (m), yaw (rad), geom size, RGB."""
+
+    entity: str
+    shape: str
+    pos: tuple[float, float, float]
+    yaw: float
+    size: tuple[float, float, float]
+    rgb: RGB
+
+
+@dataclass(frozen=True)
 class AppearanceDraw:
     """What one scene drew (recorded for reproducibility; None fields: not randomised).
 
@@ -125,6 +223,10 @@ class AppearanceDraw:
         light_scale: the diffuse multiplier.
         rgb_noise: the pixel noise's standard deviation.
         noise_seed: seeds the pixel noise of :meth:`noisy`.
+        table_texture, floor_texture: the textures :meth:`finish` applies (None: none).
+        floor_z: the floor plane's height in the world frame, metres (floor texture lookup).
+        clutter: the clutter objects placed for this scene.
+        clutter_skipped: clutter objects drawn but not placed (no free spot found).
     """
 
     table_rgb: RGB | None = None
@@ -132,6 +234,11 @@ class AppearanceDraw:
     light_scale: float = 1.0
     rgb_noise: float = 0.0
     noise_seed: int = 0
+    table_texture: TextureDraw | None = None
+    floor_texture: TextureDraw | None = None
+    floor_z: float = 0.0
+    clutter: tuple[ClutterDraw, ...] = field(default_factory=tuple)
+    clutter_skipped: int = 0
 
     def noisy(self, rgb: np.ndarray) -> np.ndarray:
         """``rgb`` (H, W, 3) uint8 plus Gaussian noise of std ``rgb_noise``, rounded and clipped to uint8 (a new
@@ -141,6 +248,101 @@ class AppearanceDraw:
         rng = np.random.default_rng(self.noise_seed)
         noise = rng.normal(0.0, self.rgb_noise, size=rgb.shape)
         return np.clip(np.rint(rgb.astype(np.float64) + noise), 0, 255).astype(np.uint8)
+
+    def textured(self, frame: CameraFrame) -> np.ndarray:
+        """``frame.rgb`` with the drawn textures on the table's and the floor's pixels (a new (H, W, 3) uint8
+        array; ``frame.rgb`` itself without textures). Needs ``frame``'s segmentation (the table is entity
+        ``table``; the floor is what no entity covers) and its depth, intrinsics and pose."""
+        if self.table_texture is None and self.floor_texture is None:
+            return frame.rgb
+        if frame.segmentation is None:
+            raise ConfigError(f"camera {frame.name}: textures need a frame rendered with segmentation")
+        factor = np.ones(frame.depth.shape, dtype=np.float64)
+        table_ids = [i for i, n in frame.id_to_name.items() if n == "table"]
+        if self.table_texture is not None and table_ids:
+            m = np.isin(frame.segmentation, table_ids) & np.isfinite(frame.depth)
+            vv, uu = np.nonzero(m)
+            if len(vv):
+                from hiwe.geometry.camera import deproject
+
+                pts = deproject(np.stack([uu, vv], axis=1).astype(float), frame.depth[vv, uu].astype(float),
+                                frame.K, frame.T_world_camera)
+                factor[vv, uu] = _texture_factor(self.table_texture, pts[:, 0], pts[:, 1])
+        if self.floor_texture is not None:
+            vv, uu = np.nonzero(frame.segmentation < 0)
+            xy, hit = _plane_points(uu, vv, frame.K, frame.T_world_camera, self.floor_z)
+            factor[vv[hit], uu[hit]] = _texture_factor(self.floor_texture, xy[hit, 0], xy[hit, 1])
+        return np.clip(np.rint(frame.rgb.astype(np.float64) * factor[..., None]), 0, 255).astype(np.uint8)
+
+    def finish(self, frame: CameraFrame) -> np.ndarray:
+        """The image a camera would give: :meth:`textured`, then :meth:`noisy`."""
+        return self.noisy(self.textured(frame))
+
+
+def _plane_points(uu: np.ndarray, vv: np.ndarray, K: np.ndarray, T: np.ndarray, z: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """World (x, y) where pixel rays (OpenCV camera, pose ``T`` camera-to-world) meet the plane at height ``z``,
+    and which rays meet it in front of the camera."""
+    rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones(len(uu))], axis=1) @ T[:3, :3].T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = (z - T[2, 3]) / rays[:, 2]
+    hit = np.isfinite(lam) & (lam > 0)
+    xy = T[:2, 3] + np.where(hit, lam, 0.0)[:, None] * rays[:, :2]
+    return xy, hit
+
+
+def _lattice_noise(x: np.ndarray, y: np.ndarray, seed: int, size: int = 64) -> np.ndarray:
+    """Smooth value noise in [0, 1] on a unit lattice (bilinear, smoothstep-eased; repeats every ``size``)."""
+    table = np.random.default_rng(seed).random((size, size))
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = x - x0, y - y0
+    fx, fy = fx * fx * (3 - 2 * fx), fy * fy * (3 - 2 * fy)
+    i0, j0 = x0.astype(np.int64) % size, y0.astype(np.int64) % size
+    i1, j1 = (i0 + 1) % size, (j0 + 1) % size
+    top = table[i0, j0] * (1 - fx) + table[i1, j0] * fx
+    bottom = table[i0, j1] * (1 - fx) + table[i1, j1] * fx
+    return top * (1 - fy) + bottom * fy
+
+
+def _fbm(x: np.ndarray, y: np.ndarray, seed: int, octaves: int = 4) -> np.ndarray:
+    out, amp, total = np.zeros_like(x), 1.0, 0.0
+    for o in range(octaves):
+        out += amp * _lattice_noise(x * 2**o, y * 2**o, seed + o)
+        total += amp
+        amp *= 0.5
+    return out / total
+
+
+def texture_value(tex: TextureDraw, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The pattern's value ``t`` in [0, 1] at world points (``x``, ``y``) (metres; shape kept)."""
+    c, s = np.cos(tex.angle), np.sin(tex.angle)
+    u, v = (c * x + s * y) / tex.scale, (-s * x + c * y) / tex.scale
+    p = tex.pattern
+    if p == "plain":
+        return np.full(np.shape(x), 0.5)
+    if p == "wood":  # planks along u, grain rings bent by noise, each plank its own shade
+        plank = np.floor(v)
+        rings = 0.5 + 0.5 * np.sin(2 * np.pi * (4.0 * v + 1.5 * _fbm(u * 0.5, v * 4.0, tex.seed)))
+        shade = _lattice_noise(plank * 7.3, plank * 3.1, tex.seed + 9)
+        edge = np.minimum(v - plank, plank + 1 - v) < 0.03
+        return np.where(edge, 1.0, 0.55 * rings**3 + 0.45 * shade)
+    if p == "tiles":  # square tiles with dark grout, each tile its own shade
+        fu, fv = u - np.floor(u), v - np.floor(v)
+        grout = np.minimum(np.minimum(fu, 1 - fu), np.minimum(fv, 1 - fv)) < 0.04
+        return np.where(grout, 1.0, 0.4 * _lattice_noise(np.floor(u) * 5.7, np.floor(v) * 2.9, tex.seed))
+    if p == "speckle":  # granite-like: fine noise
+        return _fbm(u * 6.0, v * 6.0, tex.seed, octaves=2)
+    if p == "checker":
+        return ((np.floor(u) + np.floor(v)) % 2).astype(float)
+    if p == "stripes":
+        return (u - np.floor(u) < 0.5).astype(float)
+    if p == "marble":  # veins: a sine of u bent by turbulence
+        return (0.5 + 0.5 * np.sin(2 * np.pi * (u + 2.0 * _fbm(u, v, tex.seed)))) ** 4
+    raise ConfigError(f"unknown texture {p!r}; known: {', '.join(TEXTURES)}")
+
+
+def _texture_factor(tex: TextureDraw, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return 1.0 + tex.contrast * (2.0 * texture_value(tex, x, y) - 1.0)
 
 
 def _rotvec_quat(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -185,11 +387,14 @@ def _snapshot(model: mujoco.MjModel) -> dict[str, np.ndarray]:
     return {"geom_rgba": model.geom_rgba.copy(), "mat_rgba": model.mat_rgba.copy(),
             "light_diffuse": model.light_diffuse.copy(), "light_dir": model.light_dir.copy(),
             "cam_pos": model.cam_pos.copy(), "cam_quat": model.cam_quat.copy(),
+            "body_pos": model.body_pos.copy(), "body_quat": model.body_quat.copy(),
+            "geom_size": model.geom_size.copy(),
             "headlight_diffuse": np.array(model.vis.headlight.diffuse, dtype=np.float32)}
 
 
 def _restore(model: mujoco.MjModel, saved: dict[str, np.ndarray]) -> None:
-    for k in ("geom_rgba", "mat_rgba", "light_diffuse", "light_dir", "cam_pos", "cam_quat"):
+    for k in ("geom_rgba", "mat_rgba", "light_diffuse", "light_dir", "cam_pos", "cam_quat", "body_pos", "body_quat",
+              "geom_size"):
         getattr(model, k)[...] = saved[k]
     model.vis.headlight.diffuse[:] = saved["headlight_diffuse"]
 
@@ -209,8 +414,13 @@ def apply_appearance(world, cfg: AppearanceConfig, rng: np.random.Generator,
     Args:
         world: the world (after its episode reset).
         cfg: the ranges.
-        rng: draws everything (a fixed draw order: table, floor, light scale, light tilts, cameras, noise seed).
+        rng: draws everything (a fixed draw order: table, floor, light scale, light tilts, cameras, noise seed,
+            then, where ``cfg`` has them, textures and clutter: a config without them draws as before they were
+            added).
         cameras: which cameras to jitter (default: the world's configured cameras).
+
+    Raises:
+        ConfigError: ``cfg`` asks for more clutter than ``world`` was built with.
     """
     m = world.model
     table_rgb = _jittered(rng, cfg.table_rgb, cfg.color_jitter)
@@ -230,9 +440,143 @@ def apply_appearance(world, cfg: AppearanceConfig, rng: np.random.Generator,
         q = _quat_mul(m.cam_quat[cid].astype(float), _random_rotation(rng, cfg.camera_jitter_deg))
         m.cam_quat[cid] = q / np.linalg.norm(q)
     noise_seed = int(rng.integers(2**63 - 1))
+    table_tex = _draw_texture(rng, cfg, cfg.table_textures)
+    floor_tex = _draw_texture(rng, cfg, cfg.floor_textures)
+    floor = _geoms(world, table=False)
+    floor_z = float(m.geom_pos[floor[0], 2]) if len(floor) else 0.0
     mujoco.mj_forward(m, world.data)
+    cams = tuple(cameras if cameras is not None else world.config.cameras)
+    placed, skipped = _place_clutter(world, cfg, rng, cams) if cfg.clutter[1] > 0 else ((), 0)
+    if placed:
+        mujoco.mj_forward(m, world.data)
     return AppearanceDraw(table_rgb=table_rgb, floor_rgb=floor_rgb, light_scale=scale, rgb_noise=cfg.rgb_noise,
-                          noise_seed=noise_seed)
+                          noise_seed=noise_seed, table_texture=table_tex, floor_texture=floor_tex, floor_z=floor_z,
+                          clutter=placed, clutter_skipped=skipped)
+
+
+def _draw_texture(rng: np.random.Generator, cfg: AppearanceConfig, patterns: tuple[str, ...]) -> TextureDraw | None:
+    if not patterns:
+        return None
+    pattern = patterns[int(rng.integers(len(patterns)))]
+    tex = TextureDraw(pattern=pattern, scale=float(rng.uniform(*cfg.texture_scale_m)),
+                      angle=float(rng.uniform(0, np.pi)), contrast=float(rng.uniform(*cfg.texture_contrast)),
+                      seed=int(rng.integers(2**31 - 1)))
+    return None if pattern == "plain" else tex
+
+
+#: Where clutter may stand on the table top (world x, y ranges, m), of which only spots that every jittered camera
+#: sees (inside the image by :data:`CLUTTER_VIEW_MARGIN` of its size) are used; the clearance kept to every other
+#: geom's bounding circle (m), for geoms reaching below :data:`CLUTTER_OBSTACLE_TOP` (m above the table).
+CLUTTER_REGION = ((-0.05, 0.75), (-0.5, 0.5))
+CLUTTER_VIEW_MARGIN = 0.06
+CLUTTER_CLEARANCE = 0.02
+CLUTTER_OBSTACLE_TOP = 0.15
+
+
+def _in_view(world, cameras: tuple[str, ...], p: np.ndarray) -> bool:
+    """Whether world point ``p`` projects inside every camera's image (margin :data:`CLUTTER_VIEW_MARGIN`)."""
+    for cam in cameras:
+        K, T = world.intrinsics(cam), world.extrinsics(cam)
+        pc = np.linalg.inv(T) @ np.append(p, 1.0)
+        if pc[2] <= 0:
+            return False
+        u, v = K[0, 0] * pc[0] / pc[2] + K[0, 2], K[1, 1] * pc[1] / pc[2] + K[1, 2]
+        w, h = 2 * K[0, 2], 2 * K[1, 2]
+        if not (CLUTTER_VIEW_MARGIN * w <= u <= (1 - CLUTTER_VIEW_MARGIN) * w
+                and CLUTTER_VIEW_MARGIN * h <= v <= (1 - CLUTTER_VIEW_MARGIN) * h):
+            return False
+    return True
+
+
+def _clutter_slots(world) -> dict[str, list[tuple[str, int, int]]]:
+    """Shape -> [(entity, body id, geom id)] of the world's clutter bodies."""
+    from hiwe.sim.world import CLUTTER_PREFIX
+
+    m = world.model
+    out: dict[str, list[tuple[str, int, int]]] = {}
+    names = {mujoco.mjtGeom.mjGEOM_BOX: "box", mujoco.mjtGeom.mjGEOM_CYLINDER: "cylinder",
+             mujoco.mjtGeom.mjGEOM_SPHERE: "sphere", mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule",
+             mujoco.mjtGeom.mjGEOM_ELLIPSOID: "ellipsoid"}
+    for ent, eid in world.entity_ids.items():
+        if not ent.startswith(CLUTTER_PREFIX + " "):
+            continue
+        g = int(np.flatnonzero(world.geom_entity == eid)[0])
+        out.setdefault(names[mujoco.mjtGeom(m.geom_type[g])], []).append((ent, int(m.geom_bodyid[g]), g))
+    return out
+
+
+def _clutter_size(rng: np.random.Generator, shape: str, half: float) -> tuple[np.ndarray, float, float]:
+    """(geom size, footprint radius, height above the table of the body's centre) for a shape of largest half
+    extent ``half``. Boxes are flat slabs and cylinders flat discs, so that no clutter object looks like a task's
+    block, cup or jar (a referring expression "the block" stays unambiguous)."""
+    a = float(rng.uniform(0.5, 1.0))
+    flat = float(rng.uniform(0.15, 0.35))
+    if shape == "box":
+        size = np.array([half, half * a, half * flat])
+        return size, float(np.hypot(size[0], size[1])), float(size[2])
+    if shape == "cylinder":
+        size = np.array([half, half * flat, 0.0])
+        return size, float(size[0]), float(size[1])
+    if shape == "sphere":
+        return np.array([half * a, 0.0, 0.0]), half * a, half * a
+    if shape == "capsule":  # lying along the body's x axis (rotated below), radius and half length
+        size = np.array([half * 0.5 * a, half, 0.0])
+        return size, float(size[0] + size[1]), float(size[0])
+    size = np.array([half, half * a, half * max(flat, 0.3)])  # ellipsoid
+    return size, float(max(size[0], size[1])), float(size[2])
+
+
+def _place_clutter(world, cfg: AppearanceConfig, rng: np.random.Generator, cameras: tuple[str, ...]
+                   ) -> tuple[tuple[ClutterDraw, ...], int]:
+    """Put U{cfg.clutter} clutter objects on free spots of the table top in view of ``cameras`` (see
+    :data:`CLUTTER_REGION`)."""
+    from hiwe.sim.world import CLUTTER_PREFIX
+
+    m, d = world.model, world.data
+    slots = _clutter_slots(world)
+    n = int(rng.integers(cfg.clutter[0], cfg.clutter[1] + 1))
+    per_shape = min((len(slots.get(s, ())) for s in cfg.clutter_shapes), default=0)
+    if n > per_shape * len(cfg.clutter_shapes) or (n > 0 and per_shape == 0):
+        raise ConfigError(f"appearance {cfg.name}: up to {cfg.clutter[1]} clutter objects need a world built with "
+                          f"WorldConfig(clutter=...) >= {cfg.clutter[1]} per shape; this one has {per_shape}")
+    clutter_ids = {world.entity_ids[e] for e in world.entity_ids if e.startswith(CLUTTER_PREFIX + " ")}
+    keep = [g for g in range(m.ngeom) if world.geom_entity[g] not in clutter_ids | {0, -1}
+            and d.geom_xpos[g, 2] + m.geom_rbound[g] > -0.01
+            and d.geom_xpos[g, 2] - m.geom_rbound[g] < CLUTTER_OBSTACLE_TOP]
+    obstacles = [(d.geom_xpos[g, :2].copy(), float(m.geom_rbound[g])) for g in keep]
+    (x0, x1), (y0, y1) = CLUTTER_REGION
+    used = {s: 0 for s in cfg.clutter_shapes}
+    placed: list[ClutterDraw] = []
+    skipped = 0
+    for _ in range(n):
+        shape = cfg.clutter_shapes[int(rng.integers(len(cfg.clutter_shapes)))]
+        if used[shape] >= len(slots[shape]):
+            shape = min(used, key=lambda s: used[s] - len(slots[s]))
+        ent, body, geom = slots[shape][used[shape]]
+        size, radius, z = _clutter_size(rng, shape, float(rng.uniform(*cfg.clutter_half_m)))
+        yaw = float(rng.uniform(0, 2 * np.pi))
+        rgb = tuple(float(c) for c in rng.uniform(0.05, 0.95, size=3))
+        for _try in range(40):
+            xy = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+            free = all(np.linalg.norm(xy - c) > r + radius + CLUTTER_CLEARANCE for c, r in obstacles)
+            if free and _in_view(world, cameras, np.array([xy[0], xy[1], z])):
+                break
+        else:
+            skipped += 1
+            continue
+        used[shape] += 1
+        q = _rotvec_quat(np.array([0.0, 0.0, 1.0]), yaw)
+        if shape == "capsule":  # lie down: the capsule's axis (body z) turned onto the table
+            q = _quat_mul(q, _rotvec_quat(np.array([0.0, 1.0, 0.0]), np.pi / 2))
+        m.body_pos[body] = [xy[0], xy[1], z]
+        m.body_quat[body] = q
+        m.geom_size[geom] = size
+        m.geom_rgba[geom, :3] = rgb
+        obstacles.append((xy, radius))
+        placed.append(ClutterDraw(entity=ent, shape=shape, pos=(float(xy[0]), float(xy[1]), z), yaw=yaw,
+                                  size=(float(size[0]), float(size[1]), float(size[2])),
+                                  rgb=(rgb[0], rgb[1], rgb[2])))
+    return tuple(placed), skipped
 
 
 @contextmanager
@@ -240,7 +584,7 @@ def randomized_appearance(world, cfg: AppearanceConfig | None, rng: np.random.Ge
                           cameras: tuple[str, ...] | None = None) -> Iterator[AppearanceDraw]:
     """Randomise ``world``'s appearance for the body of the ``with`` block, then restore the model exactly.
 
-    Yields the :class:`AppearanceDraw`; apply its :meth:`~AppearanceDraw.noisy` to rendered RGB. With ``cfg``
+    Yields the :class:`AppearanceDraw`; apply its :meth:`~AppearanceDraw.finish` to a rendered frame. With ``cfg``
     None the world is left as it is and the draw adds no noise.
     """
     if cfg is None:

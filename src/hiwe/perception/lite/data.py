@@ -41,7 +41,9 @@ import numpy as np
 from hiwe.errors import ConfigError
 from hiwe.perception.lite.appearance import (
     HELDOUT_APPEARANCE,
+    HELDOUT_TEXTURED_APPEARANCE,
     TRAIN_APPEARANCE,
+    TRAIN_TEXTURED_APPEARANCE,
     AppearanceConfig,
     randomized_appearance,
 )
@@ -175,19 +177,22 @@ def _scenes(names: Sequence[str], split: str, scenes: int, run: int, image_size:
     from hiwe.env import TaskEnv
     from hiwe.sim.world import WorldConfig
 
+    clutter = appearance.clutter[1] if appearance is not None else 0
     for name in names:
-        env = TaskEnv(name, WorldConfig(image_size=image_size, cameras=(camera,)))
+        env = TaskEnv(name, WorldConfig(image_size=image_size, cameras=(camera,), clutter=clutter))
         try:
             for i in range(scenes):
                 seed = scene_seed(split, run, i)
                 drawn = env.reset(seed)
-                colors = entity_colors(env.world)  # after the reset: tasks recolour objects per episode
                 with randomized_appearance(env.world, appearance, np.random.default_rng([seed, _LOOK]),
                                            cameras=(camera,)) as look:
                     frame = env.world.render(camera, segmentation=True)
+                    # after the reset (tasks recolour objects per episode) and the draw (clutter's colours)
+                    colors = entity_colors(env.world)
+                    fit = color_fit(env.world, colors)
                 yield _Scene(name=name, task=env.task, seed=seed, source=f"{name} seed {seed} {camera}",
-                             instruction=drawn, frame=frame, rgb=look.noisy(frame.rgb), colors=colors,
-                             fit=color_fit(env.world, colors), relevant=tuple(env.task.relevant_objects))
+                             instruction=drawn, frame=frame, rgb=look.finish(frame), colors=colors, fit=fit,
+                             relevant=tuple(env.task.relevant_objects))
         finally:
             env.close()
 
@@ -280,21 +285,37 @@ def generate_pointing(tasks: Sequence[str] | None = None, *, split: str = "train
                                   min_area=min_area, stats=stats)
 
 
-#: The standard splits: generate_pointing's arguments (besides tasks, scenes, run, image size). Each test split
-#: differs from ``train`` in its seeds and one more factor; only ``test_combo`` holds the held-out combos. The test
-#: splits with the training appearance share their scenes (rendered once).
-POINTING_SPLITS: dict[str, dict] = {
-    "train": {"split": "train", "phrasing": "train", "appearance": TRAIN_APPEARANCE,
-              "exclude_heldout_combos": True},
-    "test_seeds": {"split": "test", "phrasing": "train", "appearance": TRAIN_APPEARANCE,
-                   "exclude_heldout_combos": True},
-    "test_phrasing": {"split": "test", "phrasing": "heldout", "appearance": TRAIN_APPEARANCE,
-                      "exclude_heldout_combos": True},
-    "test_combo": {"split": "test", "phrasing": "train", "appearance": TRAIN_APPEARANCE,
-                   "exclude_heldout_combos": False, "only_heldout_combos": True},
-    "test_appearance": {"split": "test", "phrasing": "train", "appearance": HELDOUT_APPEARANCE,
-                        "exclude_heldout_combos": True},
-}
+#: The training appearances ``hiwe data pointing --look`` chooses from: ``plain`` (table and floor colours, light,
+#: camera jitter, noise: the shipped checkpoint's data v3) or ``textured`` (the same plus textures and clutter).
+TRAIN_LOOKS: dict[str, AppearanceConfig] = {"plain": TRAIN_APPEARANCE, "textured": TRAIN_TEXTURED_APPEARANCE}
+
+
+def pointing_splits(look: str = "plain") -> dict[str, dict]:
+    """The standard splits (generate_pointing's arguments besides tasks, scenes, run, image size), the training
+    appearance ``look`` of :data:`TRAIN_LOOKS` in ``train`` and the test splits that share it. Each test split
+    differs from ``train`` in its seeds and one more factor; only ``test_combo`` holds the held-out combos;
+    ``test_appearance`` has the held-out colours, light and camera jitter, ``test_clutter`` those plus held-out
+    textures and clutter (:data:`HELDOUT_TEXTURED_APPEARANCE`), whichever the training look. The test splits with
+    the training appearance share their scenes (rendered once)."""
+    if look not in TRAIN_LOOKS:
+        raise ConfigError(f"look must be one of {', '.join(TRAIN_LOOKS)}, got {look!r}")
+    seen = TRAIN_LOOKS[look]
+    return {
+        "train": {"split": "train", "phrasing": "train", "appearance": seen, "exclude_heldout_combos": True},
+        "test_seeds": {"split": "test", "phrasing": "train", "appearance": seen, "exclude_heldout_combos": True},
+        "test_phrasing": {"split": "test", "phrasing": "heldout", "appearance": seen,
+                          "exclude_heldout_combos": True},
+        "test_combo": {"split": "test", "phrasing": "train", "appearance": seen, "exclude_heldout_combos": False,
+                       "only_heldout_combos": True},
+        "test_appearance": {"split": "test", "phrasing": "train", "appearance": HELDOUT_APPEARANCE,
+                            "exclude_heldout_combos": True},
+        "test_clutter": {"split": "test", "phrasing": "train", "appearance": HELDOUT_TEXTURED_APPEARANCE,
+                         "exclude_heldout_combos": True},
+    }
+
+
+#: The standard splits of the ``plain`` look (the shipped checkpoint's; :func:`pointing_splits`).
+POINTING_SPLITS: dict[str, dict] = pointing_splits("plain")
 
 
 def _settings(kwargs: dict) -> dict:
@@ -307,9 +328,9 @@ def _settings(kwargs: dict) -> dict:
 def build_pointing_dataset(out_dir: str | Path, *, scenes_per_task: int, image_size: int, version: str,
                            test_scenes_per_task: int | None = None, progress: bool = True,
                            tasks: Sequence[str] | None = None, run: int = 0,
-                           splits: Sequence[str] | None = None, n_points: int = 5, min_area: int = MIN_AREA
-                           ) -> dict[str, Path]:
-    """Write the standard splits (:data:`POINTING_SPLITS`) as sub-directories of ``out_dir``, each a
+                           splits: Sequence[str] | None = None, n_points: int = 5, min_area: int = MIN_AREA,
+                           look: str = "plain") -> dict[str, Path]:
+    """Write the standard splits (:func:`pointing_splits` of ``look``) as sub-directories of ``out_dir``, each a
     ``hiwe-pointing`` dataset (:class:`~hiwe.perception.lite.samples.DatasetWriter`), and ``out_dir/index.json``
     (each split's settings, generation counts and sample counts). Splits with the same seeds and appearance share
     one render per scene.
@@ -324,10 +345,11 @@ def build_pointing_dataset(out_dir: str | Path, *, scenes_per_task: int, image_s
         progress: a tqdm bar per group of splits that share their scenes.
         tasks: task names (default: every registered task).
         run: run index (seeds).
-        splits: which of :data:`POINTING_SPLITS` (default: all).
+        splits: which of the standard splits (default: all).
         n_points: answer points per object.
         min_area: pixels an object needs to be an answer object (at 128 px, lamp_on's button and open_wine's cap
             show fewer than 30, so those tasks get no task samples unless it is lowered).
+        look: the training appearance (:data:`TRAIN_LOOKS`), recorded in ``index.json``.
 
     Returns:
         split name -> its directory.
@@ -336,16 +358,17 @@ def build_pointing_dataset(out_dir: str | Path, *, scenes_per_task: int, image_s
 
     from hiwe.tasks import TASKS
 
+    table = pointing_splits(look)
     names = list(tasks) if tasks else TASKS.names()
-    chosen = list(splits) if splits else list(POINTING_SPLITS)
-    unknown = [s for s in chosen if s not in POINTING_SPLITS]
+    chosen = list(splits) if splits else list(table)
+    unknown = [s for s in chosen if s not in table]
     if unknown:
-        raise ConfigError(f"unknown pointing split(s) {', '.join(unknown)}; valid: {', '.join(POINTING_SPLITS)}")
+        raise ConfigError(f"unknown pointing split(s) {', '.join(unknown)}; valid: {', '.join(table)}")
     for s in chosen:
-        _check(POINTING_SPLITS[s]["split"], POINTING_SPLITS[s]["phrasing"], names)
+        _check(table[s]["split"], table[s]["phrasing"], names)
     groups: dict[tuple[str, object], list[str]] = {}
     for s in chosen:
-        groups.setdefault((POINTING_SPLITS[s]["split"], POINTING_SPLITS[s]["appearance"]), []).append(s)
+        groups.setdefault((table[s]["split"], table[s]["appearance"]), []).append(s)
     root = Path(out_dir)
     root.mkdir(parents=True, exist_ok=True)
     n_test = scenes_per_task if test_scenes_per_task is None else test_scenes_per_task
@@ -353,7 +376,7 @@ def build_pointing_dataset(out_dir: str | Path, *, scenes_per_task: int, image_s
         raise ConfigError(f"scenes per task must be >= 1, got {scenes_per_task} (train) and {n_test} (test)")
     index = {"format": "hiwe-pointing-splits", "data_version": str(version), "tasks": names,
              "scenes_per_task": scenes_per_task, "test_scenes_per_task": n_test, "image_size": image_size, "run": run,
-             "min_area": min_area,
+             "min_area": min_area, "look": look,
              "splits": {}}
     out: dict[str, Path] = {}
     for (seeds, look), members in groups.items():
@@ -362,7 +385,7 @@ def build_pointing_dataset(out_dir: str | Path, *, scenes_per_task: int, image_s
         writers = {m: DatasetWriter(root / m, version=version, n_points=n_points) for m in members}
         opts = {}
         for m in members:
-            kw = POINTING_SPLITS[m]
+            kw = table[m]
             exclude, only = _combo_flags(seeds, kw.get("exclude_heldout_combos"), kw.get("only_heldout_combos", False))
             opts[m] = {"split": seeds, "phrasing": kw["phrasing"], "look_name": look.name if look else "none",
                        "refer": True, "exclude_heldout": exclude, "only_heldout": only,
@@ -380,7 +403,7 @@ def build_pointing_dataset(out_dir: str | Path, *, scenes_per_task: int, image_s
                 w.abort()
             raise
         for m in members:
-            settings = _settings(POINTING_SPLITS[m])
+            settings = _settings(table[m])
             extra = {"settings": settings, "tasks": names, "scenes_per_task": n_scenes,
                      "image_size": image_size, "run": run, "min_area": min_area, "stats": dict(stats[m])}
             writers[m].close(extra)

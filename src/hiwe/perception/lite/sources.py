@@ -24,7 +24,7 @@ NEGATIVE_INSTRUCTIONS = (
 )
 
 #: splits a dataset directory may hold, in report order (``train`` is read for training only)
-EVAL_SPLITS = ("test_seeds", "test_phrasing", "test_combo", "test_appearance")
+EVAL_SPLITS = ("test_seeds", "test_phrasing", "test_combo", "test_appearance", "test_clutter")
 
 
 def from_referring(sample) -> PointingSample:
