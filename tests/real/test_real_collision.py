@@ -1,4 +1,7 @@
-"""Scene collision checks of the real arm's paths: an obstacle on the way refuses the plan before any command."""
+"""Scene collision checks of the real arm's paths: an obstacle on the way refuses the plan before any command.
+
+The sweep-wall tests check the links (``gripper=None``: the wall stands where the wrist passes mid-move, which is
+also near the gripper at the start pose); the gripper and a carried object have tests of their own below."""
 
 from __future__ import annotations
 
@@ -10,7 +13,7 @@ from hiwe.errors import MotionPlanningError
 from hiwe.planning.protocol import parse_plan
 from hiwe.real.collision import SEGMENT_RADII, PathChecker
 from hiwe.real.dryrun import DryRunSDK
-from hiwe.real.execute import RealMotionConfig, execute_plan, plan_joint_paths
+from hiwe.real.execute import RealMotionConfig, execute_plan, plan_joint_paths, prepare_plan
 from hiwe.real.kinematics import PiperKinematics
 from hiwe.real.piper import PiperArm
 from hiwe.types import Workspace
@@ -62,13 +65,13 @@ def test_an_obstacle_on_the_sweep_refuses_the_plan_without_replanning_and_nothin
     arm, sdk = _arm()
     with pytest.raises(MotionPlanningError, match="comes"):
         execute_plan(arm, parse_plan(PLAN, Workspace()), RealMotionConfig(replan=False),
-                     checker=PathChecker(_sweep_wall(arm)))
+                     checker=PathChecker(_sweep_wall(arm), gripper=None))
     assert not _sent(sdk)
 
 
 def test_a_free_move_that_meets_the_scene_is_replanned_around_it():
     arm, sdk = _arm()
-    checker = PathChecker(_sweep_wall(arm))
+    checker = PathChecker(_sweep_wall(arm), gripper=None)
     plan = parse_plan(PLAN, Workspace())
     straight = plan_joint_paths(arm, plan, RealMotionConfig(), arm.start_joints())
     assert checker.collision(straight[2][len(straight[2]) // 2]) is not None  # the straight way is blocked
@@ -87,11 +90,12 @@ def test_a_linear_move_is_never_replanned_and_a_goal_inside_the_scene_is_refused
     wall = _sweep_wall(arm)
     linear = PLAN + " linear"  # the move across as a straight TCP line
     with pytest.raises(MotionPlanningError, match="comes"):
-        execute_plan(arm, parse_plan(linear, Workspace()), checker=PathChecker(wall))
+        execute_plan(arm, parse_plan(linear, Workspace()), checker=PathChecker(wall, gripper=None))
     across = plan_joint_paths(arm, parse_plan(PLAN, Workspace()), RealMotionConfig(), arm.start_joints())[2]
     F = arm.kin.frames(across[-1])
     with pytest.raises(MotionPlanningError, match="move 3 of the plan: its goal joints already bring"):
-        execute_plan(arm, parse_plan(PLAN, Workspace()), checker=PathChecker(_cube((F[3][:3, 3] + F[4][:3, 3]) / 2)))
+        execute_plan(arm, parse_plan(PLAN, Workspace()), checker=PathChecker(_cube((F[3][:3, 3] + F[4][:3, 3]) / 2),
+                                                                                   gripper=None))
     assert not _sent(sdk)
 
 
@@ -114,7 +118,7 @@ def test_a_move_rrtconnect_cannot_route_is_refused_and_nothing_is_sent(monkeypat
     arm, sdk = _arm()
     monkeypatch.setattr("hiwe.motion.planner.rrtconnect", lambda *a, **kw: None)  # no path found in time
     with pytest.raises(MotionPlanningError, match="move 3 of the plan: its straight joint path .* no way around it"):
-        execute_plan(arm, parse_plan(PLAN, Workspace()), checker=PathChecker(_sweep_wall(arm)))
+        execute_plan(arm, parse_plan(PLAN, Workspace()), checker=PathChecker(_sweep_wall(arm), gripper=None))
     assert not _sent(sdk)
 
 
@@ -125,3 +129,86 @@ def test_a_stream_slower_than_the_watchdog_allows_is_refused_before_it_starts():
     with pytest.raises(SafetyError, match="watchdog"):  # 0.08 rad at 0.25 x 0.6 rad/s: a point every 0.53 s
         execute_plan(arm, parse_plan(PLAN, Workspace()), RealMotionConfig(step_rad=0.08, speed_fraction=0.25))
     assert not _sent(sdk)
+
+
+def _mid_tcp(arm, plan_text: str, move: int) -> np.ndarray:
+    """The TCP pose (4, 4) halfway along step ``move`` of a plan's joint paths."""
+    path = plan_joint_paths(arm, parse_plan(plan_text, Workspace()), RealMotionConfig(), arm.start_joints())[move]
+    return arm.kin.fk(path[len(path) // 2])
+
+
+def test_the_gripper_is_checked_on_free_moves_and_not_on_linear_ones():
+    arm, sdk = _arm()
+    for text in (PLAN, PLAN + " linear"):
+        T = _mid_tcp(arm, text, 2)
+        tip = _cube(T[:3, 3] + T[:3, 2] * 0.02, half=0.01)  # just beyond the fingertips, far below the flange
+        assert PathChecker(tip, gripper=None).collision(arm.kin.ik(T, arm.start_joints())) is None  # links clear
+        if text == PLAN:
+            with pytest.raises(MotionPlanningError, match="move 3 of the plan: .*the gripper"):
+                execute_plan(arm, parse_plan(text, Workspace()), RealMotionConfig(replan=False),
+                             checker=PathChecker(tip))
+            # a pointed object is the planner's to come near (a pre-grasp beside it): the gripper may
+            prepare_plan(arm, parse_plan(text, Workspace()), RealMotionConfig(replan=False),
+                         checker=PathChecker(tip, objects={"thing": tip}))
+        else:  # a linear move touches by design (an approach, a pull): links only
+            execute_plan(arm, parse_plan(text, Workspace()), checker=PathChecker(tip))
+    assert len(_sent(sdk)) > 10  # the refused plan sent nothing; the linear one ran
+
+
+PICK = """open
+move 0.28 0.08 0.11 approach=down yaw=0
+move 0.28 0.08 0.05 approach=down yaw=0 linear
+close
+move 0.28 0.08 0.11 approach=down yaw=0 linear
+move 0.28 -0.08 0.11 approach=down yaw=0"""
+
+
+def _block(arm) -> np.ndarray:
+    """Points of a 3 x 3 x 7 cm block where PICK grasps it: its top 2 cm above the TCP, its bottom 5 cm below (the
+    fingertips reach 0.8 cm below the TCP)."""
+    T = plan_joint_paths(arm, parse_plan(PICK, Workspace()), RealMotionConfig(), arm.start_joints())[2][-1]
+    G = arm.kin.fk(T)
+    g = np.arange(-0.015, 0.0151, 0.005)
+    local = np.array([(x, y, z) for x in g for y in g for z in np.arange(-0.02, 0.0501, 0.005)])
+    return local @ G[:3, :3].T + G[:3, 3]
+
+
+def _under_the_carry(arm) -> np.ndarray:
+    """Points the carried block's bottom sweeps through halfway along PICK's carry (the gripper 2.7 cm above them)."""
+    T = _mid_tcp(arm, PICK, 5)
+    return _cube(T[:3, 3] + T[:3, 2] * 0.055, half=0.01)
+
+
+def test_a_held_object_rides_with_the_gripper_and_must_clear_the_scene():
+    arm, sdk = _arm()
+    block, wall = _block(arm), _under_the_carry(arm)
+    scene = np.vstack([block, wall])
+    plan = parse_plan(PICK, Workspace())
+    # without knowing the block is an object, nothing is carried: the carry passes above the wall
+    execute_plan(arm, plan, checker=PathChecker(scene, objects=None))
+    with pytest.raises(MotionPlanningError, match="move 6 of the plan, holding block: .*the carried object"):
+        prepare_plan(arm, plan, RealMotionConfig(replan=False), checker=PathChecker(scene, objects={"block": block}))
+    records = execute_plan(arm, plan, checker=PathChecker(scene, objects={"block": block}))
+    assert records[-1].get("replanned")  # routed around with the block hanging below the fingers
+
+
+def test_grasp_and_release_move_the_object_with_the_tcp():
+    arm, _ = _arm()
+    block = _block(arm)
+    checker = PathChecker(np.vstack([block, _cube((0.3, -0.4, 0.02))]),
+                          objects={"block": block, "empty": np.zeros((0, 3))})
+    steps = plan_joint_paths(arm, parse_plan(PICK, Workspace()), RealMotionConfig(), arm.start_joints())
+    q_grasp, q_lift, q_carry = steps[2][-1], steps[4][-1], steps[5][-1]
+    assert checker.grasp(steps[1][-1]) is None and checker.width == 0.0  # 7 cm above the block: nothing held
+    checker.reset()
+    assert checker.grasp(q_grasp) == "block"
+    assert checker.width == pytest.approx(0.03, abs=1e-6)  # the fingers stand at the block's width
+    assert checker.collision(q_grasp) is None  # the held block is no obstacle of its own gripper
+    checker.release(q_carry)
+    assert checker.held is None and checker.width == checker.open_width
+    assert checker.collision(q_lift) is None  # where the block stood is free now
+    moved = checker._scene[len(checker._scene) - len(block):]
+    T0, T1 = arm.kin.fk(q_grasp), arm.kin.fk(q_carry)
+    assert np.allclose(moved, (block - T0[:3, 3]) @ T0[:3, :3] @ T1[:3, :3].T + T1[:3, 3])
+    checker.reset()
+    assert checker.collision(q_lift, free=False) is None and len(checker._scene) == len(block) + 729

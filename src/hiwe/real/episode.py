@@ -4,8 +4,9 @@ The stages are HiWE's own (any pointer and planner backend); what differs from s
 camera's frame (RGB, depth, K and the calibrated pose, no segmentation), the arm's measured joints and gripper,
 and nothing else. With a :class:`~hiwe.real.world.RealWorld` the scene description has obstacle points (the
 simulation's sensor-only world model with the Piper's own model removing the arm from the cloud), HGM can refine
-the plan's grasps on its cloud, and the arm's links are checked against its cloud above the table
-(:mod:`hiwe.real.collision`; a free-space move re-planned around it, a linear one refused). The motion is
+the plan's grasps on its cloud, and the arm's links (on free-space moves also its gripper and the object it
+carries) are checked against its cloud above the table (:mod:`hiwe.real.collision`; a free-space move re-planned
+around it, a linear one refused). The motion is
 :func:`hiwe.real.execute.execute_plan`: every waypoint checked against the safety box and every joint command
 against the guard; with a dry-run SDK (:class:`~hiwe.real.twin.TwinSDK` in the commands) nothing moves and the
 command stream is written instead.
@@ -106,7 +107,9 @@ def run_real_episode(camera: Any, arm: PiperArm, pointer: Any, planner: Any, ins
         if hgm is not None:
             plan = products["plan"] = _refine(plan, scene, world, hgm, ep, products)
             lap("grasp")
-        checker = world.path_checker(arm.kin) if world is not None else None
+        mc = motion or RealMotionConfig()
+        checker = (world.path_checker(arm.kin, closing_axis=mc.closing_axis, open_width=mc.open_width_m,
+                                      close_width=mc.close_width_m) if world is not None else None)
         prepared = prepare_plan(arm, plan, motion, checker=checker)  # every check before anything is sent
         if approve is not None and not approve(plan=plan, frame=frame, pointed=pointed, grasps=ep.grasps):
             raise NotApprovedError("the operator did not approve the plan: nothing was sent")

@@ -7,8 +7,9 @@ path point checked (:meth:`hiwe.real.piper.PiperArm.check_path`). Only then are 
 keeps the joints under ``speed_fraction`` of the speed limit. A plan with one bad waypoint sends nothing.
 
 With a :class:`~hiwe.real.collision.PathChecker` (the sensor world's cloud above the table) every path point's links are
-checked against the scene before anything is sent. A free-space move (a waypoint not ``linear``) whose straight
-joint path brings a link into the scene is re-planned between the same joints with OMPL's RRTConnect in the Piper's
+checked against the scene before anything is sent; on free-space moves also the gripper and the object it carries
+(the checker follows the plan's gripper commands). A free-space move (a waypoint not ``linear``) whose straight
+joint path brings any of them into the scene is re-planned between the same joints with OMPL's RRTConnect in the Piper's
 joint box (within the guard's margin; ``replan``); a linear move is a straight line by contract and is not. A move
 still colliding is refused, and the plan with it. The safety box, the joint limits and the speed limits bound the arm
 in any case.
@@ -221,7 +222,7 @@ def prepare_plan(arm: PiperArm, plan: Plan, cfg: RealMotionConfig | None = None,
     if paths:
         arm.check_path(np.concatenate(paths))
         if checker is not None:
-            checker.check(np.concatenate(paths))
+            checker.check_steps(steps, [isinstance(s, Waypoint) and s.linear for s in plan.steps], arm.start_joints())
     return steps
 
 
@@ -231,42 +232,57 @@ class ReplannedPath(np.ndarray):
 
 def _around_the_scene(arm: PiperArm, plan: Plan, steps: list, checker, cfg: RealMotionConfig) -> list:
     """``steps`` with every free-space path that meets the scene re-planned between its end joints (see the module
-    docstring); linear paths and clear ones unchanged. Re-planned poses are also kept inside the guard's envelope
-    (joint limits less the margin, the TCP in the box, link origins above its floor) and densified so that no
-    joint moves more than ``step_rad`` and the TCP no more than the guard's TCP step between points.
+    docstring); linear paths and clear ones unchanged. The checker follows the plan's gripper commands (a close
+    takes hold of an object, an open lets go: :class:`~hiwe.real.collision.PathChecker`), so a carry is re-planned
+    with its object. Re-planned poses are also kept inside the guard's envelope (joint limits less the margin, the
+    TCP in the box, link origins above its floor) and densified so that no joint moves more than ``step_rad`` and
+    the TCP no more than the guard's TCP step between points.
 
     Raises:
         MotionPlanningError: a free-space move that meets the scene and that RRTConnect cannot route around it, or
             whose start or goal joints are themselves in the scene.
     """
+    out, q = [], np.asarray(arm.start_joints(), dtype=float)
+    checker.reset()
+    try:
+        for n, (step, path) in enumerate(zip(plan.steps, steps, strict=True)):
+            if isinstance(path, GripperCommand):
+                (checker.release if path is GripperCommand.OPEN else checker.grasp)(q)
+            elif not step.linear and not all(checker.collision(p) is None for p in path):
+                path = _replanned(n, q, path, arm, checker, cfg)
+            out.append(path)
+            if not isinstance(path, GripperCommand):
+                q = path[-1]
+    finally:
+        checker.reset()
+    return out
+
+
+def _replanned(n: int, q: np.ndarray, path: np.ndarray, arm: PiperArm, checker, cfg: RealMotionConfig
+               ) -> np.ndarray:
+    """Move ``n`` of the plan (``path`` from joints ``q``, which meets the scene) routed around it by RRTConnect, in
+    the checker's present state."""
     from hiwe.motion.planner import rrtconnect
+    from hiwe.real.collision import part_name
 
     kin, guard = guarded_kinematics(arm), arm.guard
+    for end, qe in (("start", q), ("goal", path[-1])):
+        hit = checker.collision(qe)
+        if hit is not None:
+            raise MotionPlanningError(f"move {n + 1} of the plan: its {end} joints already bring {part_name(hit[0])} "
+                                      "into the scene (nothing to re-plan around): nothing was sent")
 
-    def valid(q: np.ndarray) -> bool:
-        return guard.pose_problem(q) is None and checker.collision(q) is None
+    def valid(x: np.ndarray) -> bool:
+        return guard.pose_problem(x) is None and checker.collision(x) is None
 
-    out, q = [], np.asarray(arm.start_joints(), dtype=float)
-    for n, (step, path) in enumerate(zip(plan.steps, steps, strict=True)):
-        if isinstance(path, GripperCommand):
-            out.append(path)
-            continue
-        if not step.linear and not all(checker.collision(p) is None for p in path):
-            for end, qe in (("start", q), ("goal", path[-1])):
-                if checker.collision(qe) is not None:
-                    raise MotionPlanningError(f"move {n + 1} of the plan: its {end} joints already bring an arm link "
-                                              "into the scene (nothing to re-plan around): nothing was sent")
-            verts = rrtconnect(valid, kin.limits, q, path[-1], timeout_s=cfg.replan_timeout_s, seed=n,
-                               resolution=cfg.step_rad / 2)
-            new = None if verts is None else _fine(kin, verts, cfg.step_rad, guard.limits.max_tcp_step_m)
-            if new is None or not all(valid(p) for p in new):
-                raise MotionPlanningError(f"move {n + 1} of the plan: its straight joint path brings an arm link "
-                                          f"into the scene and RRTConnect found no way around it in "
-                                          f"{cfg.replan_timeout_s:g} s: nothing was sent")
-            path = new.view(ReplannedPath)
-        out.append(path)
-        q = path[-1]
-    return out
+    verts = rrtconnect(valid, kin.limits, q, path[-1], timeout_s=cfg.replan_timeout_s, seed=n,
+                       resolution=cfg.step_rad / 2)
+    new = None if verts is None else _fine(kin, verts, cfg.step_rad, guard.limits.max_tcp_step_m)
+    if new is None or not all(valid(p) for p in new):
+        raise MotionPlanningError(f"move {n + 1} of the plan: its straight joint path brings the arm into the scene "
+                                  f"and RRTConnect found no way around it in {cfg.replan_timeout_s:g} s: nothing "
+                                  "was sent")
+    return new.view(ReplannedPath)
 
 
 def _fine(kin, verts: np.ndarray, step_rad: float, tcp_step_m: float) -> np.ndarray:

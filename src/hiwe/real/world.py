@@ -65,6 +65,7 @@ class RealWorld:
         self.model = SensorWorldModel(self.config, robot_model=PiperRobotModel(kinematics))
         self.cloud = None  # the arm-free fused cloud of the last describe (HGM's cloud)
         self.obstacles = np.zeros((0, 3))  # the arm-free cloud above the table (the paths' collision check)
+        self.objects: dict[str, np.ndarray] = {}  # each pointed object's part of it (what a close can hold)
 
     def describe(self, obs: Observation, pointed: ObjectPoints2D, box: Workspace, seed: int = 0
                  ) -> SceneDescription:
@@ -83,13 +84,19 @@ class RealWorld:
         self.cloud = perceived.cloud
         pts = perceived.cloud.points
         self.obstacles = pts[perceived.plane.height(pts) > TABLE_CLEARANCE]
+        self.objects = {name: c.points[perceived.plane.height(c.points) > TABLE_CLEARANCE]
+                        for name, c in perceived.scene.objects.items()}
         return replace(scene, obstacles=perceived.obstacle_points(self.config.obstacle_points))
 
-    def path_checker(self, kinematics: PiperKinematics | None = None, clearance: float = 0.01):
-        """A :class:`~hiwe.real.collision.PathChecker` of the arm's paths against the last :attr:`obstacles`."""
+    def path_checker(self, kinematics: PiperKinematics | None = None, clearance: float = 0.01, *,
+                     closing_axis: str = "x", open_width: float = 0.07, close_width: float = 0.0):
+        """A :class:`~hiwe.real.collision.PathChecker` of the arm's paths against the last :attr:`obstacles`, with
+        the Piper's gripper and the pointed objects (:attr:`objects`) it can take hold of; ``closing_axis`` and the
+        widths as the motion config's."""
         from hiwe.real.collision import PathChecker
 
-        return PathChecker(self.obstacles, kinematics, clearance)
+        return PathChecker(self.obstacles, kinematics, clearance, objects=self.objects, closing_axis=closing_axis,
+                           open_width=open_width, close_width=close_width)
 
     def close(self) -> None:
         """Release the self-filter's renderers."""
