@@ -15,11 +15,9 @@ from hiwe.perception.lite.appearance import (
     HELDOUT_TEXTURED_APPEARANCE,
     TRAIN_APPEARANCE,
     TRAIN_TEXTURED_APPEARANCE,
-    TextureDraw,
-    _plane_points,
     randomized_appearance,
-    texture_value,
 )
+from hiwe.perception.lite.textures import TextureDraw, plane_points, texture_value
 from hiwe.sim.world import CLUTTER_PARK, CLUTTER_SHAPES, WorldConfig
 
 #: Only the texture differs from the training look: the same draws of colours, light and camera.
@@ -64,7 +62,7 @@ def test_floor_rays_meet_the_plane_where_depth_puts_them(env):
                     frame.T_world_camera)
     top = np.abs(pts[:, 2]) < 1e-3  # the top face, not the front edge
     assert top.sum() > 500
-    xy, hit = _plane_points(uu[top], vv[top], frame.K, frame.T_world_camera, 0.0)
+    xy, hit = plane_points(uu[top], vv[top], frame.K, frame.T_world_camera, 0.0)
     assert hit.all() and np.abs(xy - pts[top, :2]).max() < 2e-3
 
 

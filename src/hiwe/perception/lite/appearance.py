@@ -56,11 +56,11 @@ import mujoco
 import numpy as np
 
 from hiwe.errors import ConfigError
+from hiwe.perception.lite.clutter import ClutterDraw, place_clutter
+from hiwe.perception.lite.textures import TEXTURES, TextureDraw, apply_textures
 from hiwe.types import CameraFrame
 
 RGB = tuple[float, float, float]
-#: Procedural texture patterns (``plain``: none).
-TEXTURES: tuple[str, ...] = ("plain", "wood", "tiles", "speckle", "checker", "stripes", "marble")
 
 
 @dataclass(frozen=True)
@@ -184,37 +184,6 @@ def palettes_disjoint(a: AppearanceConfig, b: AppearanceConfig) -> bool:
 
 
 @dataclass(frozen=True)
-class TextureDraw:
-    """One drawn surface texture.
-
-    Attributes:
-        pattern: one of :data:`TEXTURES`.
-        scale: the pattern's period, metres.
-        angle: the pattern's orientation about the world z axis, radians.
-        contrast: the brightness swing (pixel scaled by ``1 + contrast * (2 t - 1)``).
-        seed: seeds the pattern's noise lattice.
-    """
-
-    pattern: str
-    scale: float
-    angle: float
-    contrast: float
-    seed: int
-
-
-@dataclass(frozen=True)
-class ClutterDraw:
-    """One clutter object put on the table: entity name, shape, world position (m), yaw (rad), geom size, RGB."""
-
-    entity: str
-    shape: str
-    pos: tuple[float, float, float]
-    yaw: float
-    size: tuple[float, float, float]
-    rgb: RGB
-
-
-@dataclass(frozen=True)
 class AppearanceDraw:
     """What one scene drew (recorded for reproducibility; None fields: not randomised).
 
@@ -251,98 +220,12 @@ class AppearanceDraw:
 
     def textured(self, frame: CameraFrame) -> np.ndarray:
         """``frame.rgb`` with the drawn textures on the table's and the floor's pixels (a new (H, W, 3) uint8
-        array; ``frame.rgb`` itself without textures). Needs ``frame``'s segmentation (the table is entity
-        ``table``; the floor is what no entity covers) and its depth, intrinsics and pose."""
-        if self.table_texture is None and self.floor_texture is None:
-            return frame.rgb
-        if frame.segmentation is None:
-            raise ConfigError(f"camera {frame.name}: textures need a frame rendered with segmentation")
-        factor = np.ones(frame.depth.shape, dtype=np.float64)
-        table_ids = [i for i, n in frame.id_to_name.items() if n == "table"]
-        if self.table_texture is not None and table_ids:
-            m = np.isin(frame.segmentation, table_ids) & np.isfinite(frame.depth)
-            vv, uu = np.nonzero(m)
-            if len(vv):
-                from hiwe.geometry.camera import deproject
-
-                pts = deproject(np.stack([uu, vv], axis=1).astype(float), frame.depth[vv, uu].astype(float),
-                                frame.K, frame.T_world_camera)
-                factor[vv, uu] = _texture_factor(self.table_texture, pts[:, 0], pts[:, 1])
-        if self.floor_texture is not None:
-            vv, uu = np.nonzero(frame.segmentation < 0)
-            xy, hit = _plane_points(uu, vv, frame.K, frame.T_world_camera, self.floor_z)
-            factor[vv[hit], uu[hit]] = _texture_factor(self.floor_texture, xy[hit, 0], xy[hit, 1])
-        return np.clip(np.rint(frame.rgb.astype(np.float64) * factor[..., None]), 0, 255).astype(np.uint8)
+        array; ``frame.rgb`` itself without textures): :func:`hiwe.perception.lite.textures.apply_textures`."""
+        return apply_textures(frame, self.table_texture, self.floor_texture, self.floor_z)
 
     def finish(self, frame: CameraFrame) -> np.ndarray:
         """The image a camera would give: :meth:`textured`, then :meth:`noisy`."""
         return self.noisy(self.textured(frame))
-
-
-def _plane_points(uu: np.ndarray, vv: np.ndarray, K: np.ndarray, T: np.ndarray, z: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """World (x, y) where pixel rays (OpenCV camera, pose ``T`` camera-to-world) meet the plane at height ``z``,
-    and which rays meet it in front of the camera."""
-    rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones(len(uu))], axis=1) @ T[:3, :3].T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lam = (z - T[2, 3]) / rays[:, 2]
-    hit = np.isfinite(lam) & (lam > 0)
-    xy = T[:2, 3] + np.where(hit, lam, 0.0)[:, None] * rays[:, :2]
-    return xy, hit
-
-
-def _lattice_noise(x: np.ndarray, y: np.ndarray, seed: int, size: int = 64) -> np.ndarray:
-    """Smooth value noise in [0, 1] on a unit lattice (bilinear, smoothstep-eased; repeats every ``size``)."""
-    table = np.random.default_rng(seed).random((size, size))
-    x0, y0 = np.floor(x), np.floor(y)
-    fx, fy = x - x0, y - y0
-    fx, fy = fx * fx * (3 - 2 * fx), fy * fy * (3 - 2 * fy)
-    i0, j0 = x0.astype(np.int64) % size, y0.astype(np.int64) % size
-    i1, j1 = (i0 + 1) % size, (j0 + 1) % size
-    top = table[i0, j0] * (1 - fx) + table[i1, j0] * fx
-    bottom = table[i0, j1] * (1 - fx) + table[i1, j1] * fx
-    return top * (1 - fy) + bottom * fy
-
-
-def _fbm(x: np.ndarray, y: np.ndarray, seed: int, octaves: int = 4) -> np.ndarray:
-    out, amp, total = np.zeros_like(x), 1.0, 0.0
-    for o in range(octaves):
-        out += amp * _lattice_noise(x * 2**o, y * 2**o, seed + o)
-        total += amp
-        amp *= 0.5
-    return out / total
-
-
-def texture_value(tex: TextureDraw, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """The pattern's value ``t`` in [0, 1] at world points (``x``, ``y``) (metres; shape kept)."""
-    c, s = np.cos(tex.angle), np.sin(tex.angle)
-    u, v = (c * x + s * y) / tex.scale, (-s * x + c * y) / tex.scale
-    p = tex.pattern
-    if p == "plain":
-        return np.full(np.shape(x), 0.5)
-    if p == "wood":  # planks along u, grain rings bent by noise, each plank its own shade
-        plank = np.floor(v)
-        rings = 0.5 + 0.5 * np.sin(2 * np.pi * (4.0 * v + 1.5 * _fbm(u * 0.5, v * 4.0, tex.seed)))
-        shade = _lattice_noise(plank * 7.3, plank * 3.1, tex.seed + 9)
-        edge = np.minimum(v - plank, plank + 1 - v) < 0.03
-        return np.where(edge, 1.0, 0.55 * rings**3 + 0.45 * shade)
-    if p == "tiles":  # square tiles with dark grout, each tile its own shade
-        fu, fv = u - np.floor(u), v - np.floor(v)
-        grout = np.minimum(np.minimum(fu, 1 - fu), np.minimum(fv, 1 - fv)) < 0.04
-        return np.where(grout, 1.0, 0.4 * _lattice_noise(np.floor(u) * 5.7, np.floor(v) * 2.9, tex.seed))
-    if p == "speckle":  # granite-like: fine noise
-        return _fbm(u * 6.0, v * 6.0, tex.seed, octaves=2)
-    if p == "checker":
-        return ((np.floor(u) + np.floor(v)) % 2).astype(float)
-    if p == "stripes":
-        return (u - np.floor(u) < 0.5).astype(float)
-    if p == "marble":  # veins: a sine of u bent by turbulence
-        return (0.5 + 0.5 * np.sin(2 * np.pi * (u + 2.0 * _fbm(u, v, tex.seed)))) ** 4
-    raise ConfigError(f"unknown texture {p!r}; known: {', '.join(TEXTURES)}")
-
-
-def _texture_factor(tex: TextureDraw, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    return 1.0 + tex.contrast * (2.0 * texture_value(tex, x, y) - 1.0)
 
 
 def _rotvec_quat(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -446,7 +329,8 @@ def apply_appearance(world, cfg: AppearanceConfig, rng: np.random.Generator,
     floor_z = float(m.geom_pos[floor[0], 2]) if len(floor) else 0.0
     mujoco.mj_forward(m, world.data)
     cams = tuple(cameras if cameras is not None else world.config.cameras)
-    placed, skipped = _place_clutter(world, cfg, rng, cams) if cfg.clutter[1] > 0 else ((), 0)
+    placed, skipped = (place_clutter(world, cfg.clutter, cfg.clutter_shapes, cfg.clutter_half_m, rng, cams,
+                                     label=cfg.name) if cfg.clutter[1] > 0 else ((), 0))
     if placed:
         mujoco.mj_forward(m, world.data)
     return AppearanceDraw(table_rgb=table_rgb, floor_rgb=floor_rgb, light_scale=scale, rgb_noise=cfg.rgb_noise,
@@ -462,121 +346,6 @@ def _draw_texture(rng: np.random.Generator, cfg: AppearanceConfig, patterns: tup
                       angle=float(rng.uniform(0, np.pi)), contrast=float(rng.uniform(*cfg.texture_contrast)),
                       seed=int(rng.integers(2**31 - 1)))
     return None if pattern == "plain" else tex
-
-
-#: Where clutter may stand on the table top (world x, y ranges, m), of which only spots that every jittered camera
-#: sees (inside the image by :data:`CLUTTER_VIEW_MARGIN` of its size) are used; the clearance kept to every other
-#: geom's bounding circle (m), for geoms reaching below :data:`CLUTTER_OBSTACLE_TOP` (m above the table).
-CLUTTER_REGION = ((-0.05, 0.75), (-0.5, 0.5))
-CLUTTER_VIEW_MARGIN = 0.06
-CLUTTER_CLEARANCE = 0.02
-CLUTTER_OBSTACLE_TOP = 0.15
-
-
-def _in_view(world, cameras: tuple[str, ...], p: np.ndarray) -> bool:
-    """Whether world point ``p`` projects inside every camera's image (margin :data:`CLUTTER_VIEW_MARGIN`)."""
-    for cam in cameras:
-        K, T = world.intrinsics(cam), world.extrinsics(cam)
-        pc = np.linalg.inv(T) @ np.append(p, 1.0)
-        if pc[2] <= 0:
-            return False
-        u, v = K[0, 0] * pc[0] / pc[2] + K[0, 2], K[1, 1] * pc[1] / pc[2] + K[1, 2]
-        w, h = 2 * K[0, 2], 2 * K[1, 2]
-        if not (CLUTTER_VIEW_MARGIN * w <= u <= (1 - CLUTTER_VIEW_MARGIN) * w
-                and CLUTTER_VIEW_MARGIN * h <= v <= (1 - CLUTTER_VIEW_MARGIN) * h):
-            return False
-    return True
-
-
-def _clutter_slots(world) -> dict[str, list[tuple[str, int, int]]]:
-    """Shape -> [(entity, body id, geom id)] of the world's clutter bodies."""
-    from hiwe.sim.world import CLUTTER_PREFIX
-
-    m = world.model
-    out: dict[str, list[tuple[str, int, int]]] = {}
-    names = {mujoco.mjtGeom.mjGEOM_BOX: "box", mujoco.mjtGeom.mjGEOM_CYLINDER: "cylinder",
-             mujoco.mjtGeom.mjGEOM_SPHERE: "sphere", mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule",
-             mujoco.mjtGeom.mjGEOM_ELLIPSOID: "ellipsoid"}
-    for ent, eid in world.entity_ids.items():
-        if not ent.startswith(CLUTTER_PREFIX + " "):
-            continue
-        g = int(np.flatnonzero(world.geom_entity == eid)[0])
-        out.setdefault(names[mujoco.mjtGeom(m.geom_type[g])], []).append((ent, int(m.geom_bodyid[g]), g))
-    return out
-
-
-def _clutter_size(rng: np.random.Generator, shape: str, half: float) -> tuple[np.ndarray, float, float]:
-    """(geom size, footprint radius, height above the table of the body's centre) for a shape of largest half
-    extent ``half``. Boxes are flat slabs and cylinders flat discs, so that no clutter object looks like a task's
-    block, cup or jar (a referring expression "the block" stays unambiguous)."""
-    a = float(rng.uniform(0.5, 1.0))
-    flat = float(rng.uniform(0.15, 0.35))
-    if shape == "box":
-        size = np.array([half, half * a, half * flat])
-        return size, float(np.hypot(size[0], size[1])), float(size[2])
-    if shape == "cylinder":
-        size = np.array([half, half * flat, 0.0])
-        return size, float(size[0]), float(size[1])
-    if shape == "sphere":
-        return np.array([half * a, 0.0, 0.0]), half * a, half * a
-    if shape == "capsule":  # lying along the body's x axis (rotated below), radius and half length
-        size = np.array([half * 0.5 * a, half, 0.0])
-        return size, float(size[0] + size[1]), float(size[0])
-    size = np.array([half, half * a, half * max(flat, 0.3)])  # ellipsoid
-    return size, float(max(size[0], size[1])), float(size[2])
-
-
-def _place_clutter(world, cfg: AppearanceConfig, rng: np.random.Generator, cameras: tuple[str, ...]
-                   ) -> tuple[tuple[ClutterDraw, ...], int]:
-    """Put U{cfg.clutter} clutter objects on free spots of the table top in view of ``cameras`` (see
-    :data:`CLUTTER_REGION`)."""
-    from hiwe.sim.world import CLUTTER_PREFIX
-
-    m, d = world.model, world.data
-    slots = _clutter_slots(world)
-    n = int(rng.integers(cfg.clutter[0], cfg.clutter[1] + 1))
-    per_shape = min((len(slots.get(s, ())) for s in cfg.clutter_shapes), default=0)
-    if n > per_shape * len(cfg.clutter_shapes) or (n > 0 and per_shape == 0):
-        raise ConfigError(f"appearance {cfg.name}: up to {cfg.clutter[1]} clutter objects need a world built with "
-                          f"WorldConfig(clutter=...) >= {cfg.clutter[1]} per shape; this one has {per_shape}")
-    clutter_ids = {world.entity_ids[e] for e in world.entity_ids if e.startswith(CLUTTER_PREFIX + " ")}
-    keep = [g for g in range(m.ngeom) if world.geom_entity[g] not in clutter_ids | {0, -1}
-            and d.geom_xpos[g, 2] + m.geom_rbound[g] > -0.01
-            and d.geom_xpos[g, 2] - m.geom_rbound[g] < CLUTTER_OBSTACLE_TOP]
-    obstacles = [(d.geom_xpos[g, :2].copy(), float(m.geom_rbound[g])) for g in keep]
-    (x0, x1), (y0, y1) = CLUTTER_REGION
-    used = {s: 0 for s in cfg.clutter_shapes}
-    placed: list[ClutterDraw] = []
-    skipped = 0
-    for _ in range(n):
-        shape = cfg.clutter_shapes[int(rng.integers(len(cfg.clutter_shapes)))]
-        if used[shape] >= len(slots[shape]):
-            shape = min(used, key=lambda s: used[s] - len(slots[s]))
-        ent, body, geom = slots[shape][used[shape]]
-        size, radius, z = _clutter_size(rng, shape, float(rng.uniform(*cfg.clutter_half_m)))
-        yaw = float(rng.uniform(0, 2 * np.pi))
-        rgb = tuple(float(c) for c in rng.uniform(0.05, 0.95, size=3))
-        for _try in range(40):
-            xy = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
-            free = all(np.linalg.norm(xy - c) > r + radius + CLUTTER_CLEARANCE for c, r in obstacles)
-            if free and _in_view(world, cameras, np.array([xy[0], xy[1], z])):
-                break
-        else:
-            skipped += 1
-            continue
-        used[shape] += 1
-        q = _rotvec_quat(np.array([0.0, 0.0, 1.0]), yaw)
-        if shape == "capsule":  # lie down: the capsule's axis (body z) turned onto the table
-            q = _quat_mul(q, _rotvec_quat(np.array([0.0, 1.0, 0.0]), np.pi / 2))
-        m.body_pos[body] = [xy[0], xy[1], z]
-        m.body_quat[body] = q
-        m.geom_size[geom] = size
-        m.geom_rgba[geom, :3] = rgb
-        obstacles.append((xy, radius))
-        placed.append(ClutterDraw(entity=ent, shape=shape, pos=(float(xy[0]), float(xy[1]), z), yaw=yaw,
-                                  size=(float(size[0]), float(size[1]), float(size[2])),
-                                  rgb=(rgb[0], rgb[1], rgb[2])))
-    return tuple(placed), skipped
 
 
 @contextmanager
