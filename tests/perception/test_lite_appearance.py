@@ -17,6 +17,7 @@ from hiwe.perception.lite.appearance import (
     TRAIN_TEXTURED_APPEARANCE,
     randomized_appearance,
 )
+from hiwe.perception.lite.clutter import CLUTTER_CLEARANCE, CLUTTER_COLOR_GAP
 from hiwe.perception.lite.textures import TextureDraw, plane_points, texture_value
 from hiwe.sim.world import CLUTTER_PARK, CLUTTER_SHAPES, WorldConfig
 
@@ -109,7 +110,8 @@ def test_clutter_stands_apart_in_view_and_is_parked_again(env):
                 assert abs(w.data.geom_xpos[g, 2] - c.pos[2]) < 1e-9 and c.pos[2] > 0  # on the table top
                 for t in task_geoms:
                     gap = np.linalg.norm(w.data.geom_xpos[t, :2] - np.asarray(c.pos[:2]))
-                    assert gap > w.model.geom_rbound[t]  # never on a task object
+                    assert gap > w.model.geom_rbound[t] + c.radius + CLUTTER_CLEARANCE  # apart from task objects
+                    assert np.linalg.norm(w.model.geom_rgba[t, :3] - np.asarray(c.rgb)) >= CLUTTER_COLOR_GAP
         after = _arrays(w.model)
         assert all(np.array_equal(before[k], after[k]) for k in before)
     assert sum(counts) >= 12  # most draws found room

@@ -331,11 +331,11 @@ def test_a_colour_alone_is_named_only_when_no_other_object_in_view_has_it():
 
 
 def test_clutter_is_a_competitor_never_an_answer():
+    from hiwe.perception.refer import scene_samples
+
     frame = _frame_of({"block": (4, 30), "target": (40, 40), "clutter 0": (20, 2)})
 
     def expressions(clutter_color: str) -> list:
-        from hiwe.perception.refer import scene_samples
-
         colors = {"block": "lime", "target": "red", "clutter 0": clutter_color}
         return scene_samples(frame, colors, ["block", "target"], "train", np.random.default_rng(0), "synthetic",
                              min_area=10)
@@ -344,9 +344,12 @@ def test_clutter_is_a_competitor_never_an_answer():
     assert not [s for s in teal + lime if s.target.startswith("clutter")]
     assert "block" in {s.target for s in teal if not s.names_kind}  # "the lime one": no other lime thing
     assert "block" not in {s.target for s in lime if not s.names_kind}  # a lime clutter object makes it ambiguous
-    # "the leftmost object" is the clutter, so neither task object is called the leftmost
-    left = [s for s in teal if s.category == "position" and "left" in s.expression and "object" in s.expression]
-    assert not left
+    # the clutter is the leftmost thing in view and stands apart from both: the block (the only block) is in no
+    # position expression, which would need "the leftmost object" ("thing", "one") or another relation among all
+    assert not [s for s in teal + lime if s.category == "position" and s.target == "block"]
+    without = scene_samples(frame, {"block": "lime", "target": "red"}, ["block", "target"], "train",
+                            np.random.default_rng(0), "synthetic", min_area=10)
+    assert [s for s in without if s.category == "position" and s.target == "block"]  # the clutter made the change
 
 
 def test_the_combo_split_asks_for_colour_and_kind_together():

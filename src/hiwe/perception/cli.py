@@ -45,7 +45,10 @@ class PointEvalConfig:
     instead of generating scenes"""
     split: str = "test"
     """generated: train or test (held-out seeds and phrasings); pointing: test_seeds (= test), test_phrasing,
-    test_combo or test_appearance; roborefit: test (= testA,testB), testA, testB or train"""
+    test_combo, test_appearance or test_clutter; roborefit: test (= testA,testB), testA, testB or train"""
+    look: str = "plain"
+    """pointing: the training look whose test splits are generated (plain or textured, as hiwe data pointing
+    --look; test_appearance and test_clutter are the same for both)"""
     tasks: tuple[str, ...] = ()
     """generated: tasks (empty = all)"""
     scenes: int = 10
@@ -69,6 +72,10 @@ class PointEvalConfig:
         if self.pointer.cameras:
             raise ConfigError("point-eval scores the views of one camera: use --pointer.camera, not --pointer.cameras")
         check_sections([self.pointer], "pointer")
+        from hiwe.perception.lite.data import TRAIN_LOOKS
+
+        if self.look not in TRAIN_LOOKS:
+            raise ConfigError(f"--look must be one of {', '.join(TRAIN_LOOKS)}, got {self.look!r}")
 
 
 def _samples_fn(cfg: PointEvalConfig):
@@ -119,7 +126,7 @@ POINTING_FIRST_RUN = 1
 
 def _pointing_fn(cfg: PointEvalConfig, capped):
     from hiwe.perception.datasets import from_pointing
-    from hiwe.perception.lite.data import POINTING_SPLITS, generate_pointing
+    from hiwe.perception.lite.data import generate_pointing, pointing_splits
     from hiwe.perception.lite.samples import read_dataset
 
     split = pointing_split(cfg)
@@ -131,7 +138,7 @@ def _pointing_fn(cfg: PointEvalConfig, capped):
                               f"{root / split}/manifest.json); write one with hiwe data pointing")
         samples = read_dataset(directory)
         return lambda r: capped(from_pointing(s) for s in samples)
-    kw = {k: v for k, v in POINTING_SPLITS[split].items()}
+    kw = {k: v for k, v in pointing_splits(cfg.look)[split].items()}
     return lambda r: capped(from_pointing(s) for s in generate_pointing(
         cfg.tasks or None, scenes=cfg.scenes, run=POINTING_FIRST_RUN + r, image_size=256, camera=cfg.pointer.camera,
         **kw))
@@ -144,7 +151,8 @@ def _describe(cfg: PointEvalConfig) -> str:
         where = (f"read from {cfg.path}" if cfg.path is not None else
                  f"{cfg.scenes} scenes per task per run (test seeds, runs {POINTING_FIRST_RUN} .. "
                  f"{POINTING_FIRST_RUN + cfg.runs - 1}), 256 x 256, tasks {', '.join(cfg.tasks or TASKS.names())}")
-        return f"pointing set, split {pointing_split(cfg)}, {cfg.pointer.camera} camera, {where}"
+        look = f", {cfg.look} look" if cfg.look != "plain" else ""
+        return f"pointing set, split {pointing_split(cfg)}{look}, {cfg.pointer.camera} camera, {where}"
     if cfg.dataset == "generated":
         from hiwe.tasks import TASKS
 

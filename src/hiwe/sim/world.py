@@ -93,7 +93,7 @@ class WorldConfig:
 
 
 #: Clutter objects' shapes (MuJoCo geom types), each built at :data:`CLUTTER_MAX_HALF` (half extents, m).
-CLUTTER_SHAPES: tuple[str, ...] = ("box", "cylinder", "sphere", "capsule", "ellipsoid")
+CLUTTER_SHAPES: tuple[str, ...] = ("sphere", "capsule", "ellipsoid")
 CLUTTER_PREFIX = "clutter"
 CLUTTER_MAX_HALF = 0.05
 #: Where parked clutter waits (world frame, m): far below the floor, in no camera's view.

@@ -24,9 +24,10 @@ exactly on exit, also when the body raises, so nothing leaks into the next scene
   carry no depth, from their ray's intersection with the floor plane) is looked up in the pattern, and the pixel's
   shaded colour is scaled by ``1 + contrast * (2 t - 1)``, ``t`` in [0, 1] the pattern's value there. The pattern
   is fixed to the surface (perspective-correct, occluded where objects cover it), not to the image;
-- with ``clutter``: distractor objects on the table (flat slabs and discs, spheres, lying capsules, ellipsoids of
-  random size, colour and yaw: shapes no task object has, so that "the block" or "the cup" stays unambiguous), at
-  free spots in view, away from every task object and the robot. They need a world built with
+- with ``clutter``: distractor objects on the table (spheres, lying capsules, plump ellipsoids of random size, yaw
+  and colour: rounded shapes no task object has, so that "the block" or "the target" stays unambiguous, and colours
+  well away from every task object's, :data:`hiwe.perception.lite.clutter.CLUTTER_COLOR_GAP`), at free spots in
+  view, away from every task object and the robot. They need a world built with
   ``WorldConfig(clutter=n)`` (non-colliding bodies parked out of sight; entities ``clutter 0``, ...), are moved
   onto the table for the render and parked again on exit. They are segmented like any entity but never an answer:
   the referring generator counts them as competitors ("the lime one" only if no clutter is lime) and never names
@@ -42,8 +43,8 @@ The presets are disjoint where it matters: :data:`TRAIN_APPEARANCE` and :data:`H
 table or floor colour (palettes at least ``2 * jitter`` apart per channel, see :func:`palettes_disjoint`) and
 their light-intensity ranges do not overlap; the held-out one also tilts lights and moves the camera more.
 :data:`TRAIN_TEXTURED_APPEARANCE` and :data:`HELDOUT_TEXTURED_APPEARANCE` are the two with textures and clutter
-added (disjoint texture patterns; the held-out one has more clutter and two more shapes). ``DEFAULT_APPEARANCE``
-(None) renders the scene as it is.
+added (disjoint texture patterns; the held-out one has more clutter and one more shape, the ellipsoid).
+``DEFAULT_APPEARANCE`` (None) renders the scene as it is.
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ class AppearanceConfig:
     texture_contrast: tuple[float, float] = (0.1, 0.3)
     texture_scale_m: tuple[float, float] = (0.04, 0.12)
     clutter: tuple[int, int] = (0, 0)
-    clutter_shapes: tuple[str, ...] = ("box", "cylinder", "sphere")
+    clutter_shapes: tuple[str, ...] = ("sphere", "capsule")
     clutter_half_m: tuple[float, float] = (0.02, 0.045)
 
     def __post_init__(self) -> None:
@@ -157,17 +158,17 @@ HELDOUT_APPEARANCE = AppearanceConfig(
     rgb_noise=4.0,
 )
 #: Training appearance with textures and clutter: :data:`TRAIN_APPEARANCE` plus wood / tiles / speckle (or plain)
-#: tables, speckle / tiles (or plain) floors, and 0-3 boxes, cylinders and spheres on the table.
+#: tables, speckle / tiles (or plain) floors, and 0-3 spheres and lying capsules on the table.
 TRAIN_TEXTURED_APPEARANCE = replace(
     TRAIN_APPEARANCE, name="train_textured", table_textures=("plain", "wood", "tiles", "speckle"),
-    floor_textures=("plain", "speckle", "tiles"), clutter=(0, 3), clutter_shapes=("box", "cylinder", "sphere"),
+    floor_textures=("plain", "speckle", "tiles"), clutter=(0, 3), clutter_shapes=("sphere", "capsule"),
 )
 #: Held-out appearance with textures and clutter: :data:`HELDOUT_APPEARANCE` plus checker / stripes / marble tables
-#: and floors (patterns never trained on), and 2-5 clutter objects, capsules and ellipsoids among them.
+#: and floors (patterns never trained on), and 2-5 clutter objects, ellipsoids (never trained on) among them.
 HELDOUT_TEXTURED_APPEARANCE = replace(
     HELDOUT_APPEARANCE, name="heldout_textured", table_textures=("checker", "stripes", "marble"),
     floor_textures=("checker", "stripes", "marble"), texture_contrast=(0.15, 0.35), clutter=(2, 5),
-    clutter_shapes=("box", "cylinder", "sphere", "capsule", "ellipsoid"),
+    clutter_shapes=("sphere", "capsule", "ellipsoid"),
 )
 #: As rendered: no randomisation.
 DEFAULT_APPEARANCE: AppearanceConfig | None = None

@@ -19,13 +19,15 @@ RGB = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class ClutterDraw:
-    """One clutter object put on the table: entity name, shape, world position (m), yaw (rad), geom size, RGB."""
+    """One clutter object put on the table: entity name, shape, world position (m), yaw (rad), geom size, its
+    footprint's radius about ``pos`` (m), RGB."""
 
     entity: str
     shape: str
     pos: tuple[float, float, float]
     yaw: float
     size: tuple[float, float, float]
+    radius: float
     rgb: RGB
 
 
@@ -36,6 +38,9 @@ CLUTTER_REGION = ((-0.05, 0.75), (-0.5, 0.5))
 CLUTTER_VIEW_MARGIN = 0.06
 CLUTTER_CLEARANCE = 0.02
 CLUTTER_OBSTACLE_TOP = 0.15
+#: A clutter object's RGB (in [0, 1]) lies at least this far from every task object's (twice the pointing data's
+#: colour tolerance), so that it never shares a colour name with one by a hair ("the lime one" stays unambiguous).
+CLUTTER_COLOR_GAP = 0.5
 
 
 def _in_view(world, cameras: tuple[str, ...], p: np.ndarray) -> bool:
@@ -59,8 +64,7 @@ def _clutter_slots(world) -> dict[str, list[tuple[str, int, int]]]:
 
     m = world.model
     out: dict[str, list[tuple[str, int, int]]] = {}
-    names = {mujoco.mjtGeom.mjGEOM_BOX: "box", mujoco.mjtGeom.mjGEOM_CYLINDER: "cylinder",
-             mujoco.mjtGeom.mjGEOM_SPHERE: "sphere", mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule",
+    names = {mujoco.mjtGeom.mjGEOM_SPHERE: "sphere", mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule",
              mujoco.mjtGeom.mjGEOM_ELLIPSOID: "ellipsoid"}
     for ent, eid in world.entity_ids.items():
         if not ent.startswith(CLUTTER_PREFIX + " "):
@@ -72,23 +76,29 @@ def _clutter_slots(world) -> dict[str, list[tuple[str, int, int]]]:
 
 def _clutter_size(rng: np.random.Generator, shape: str, half: float) -> tuple[np.ndarray, float, float]:
     """(geom size, footprint radius, height above the table of the body's centre) for a shape of largest half
-    extent ``half``. Boxes are flat slabs and cylinders flat discs, so that no clutter object looks like a task's
-    block, cup or jar (a referring expression "the block" stays unambiguous)."""
+    extent ``half``. Only rounded shapes (spheres, lying capsules, plump ellipsoids), which no task object has: a
+    referring expression "the block", "the target" or "the button" stays unambiguous beside them."""
     a = float(rng.uniform(0.5, 1.0))
-    flat = float(rng.uniform(0.15, 0.35))
-    if shape == "box":
-        size = np.array([half, half * a, half * flat])
-        return size, float(np.hypot(size[0], size[1])), float(size[2])
-    if shape == "cylinder":
-        size = np.array([half, half * flat, 0.0])
-        return size, float(size[0]), float(size[1])
     if shape == "sphere":
         return np.array([half * a, 0.0, 0.0]), half * a, half * a
     if shape == "capsule":  # lying along the body's x axis (rotated below), radius and half length
         size = np.array([half * 0.5 * a, half, 0.0])
         return size, float(size[0] + size[1]), float(size[0])
-    size = np.array([half, half * a, half * max(flat, 0.3)])  # ellipsoid
+    size = np.array([half, half * a, half * float(rng.uniform(0.55, 0.9))])  # ellipsoid
     return size, float(max(size[0], size[1])), float(size[2])
+
+
+def _clutter_rgb(rng: np.random.Generator, taken: np.ndarray) -> RGB:
+    """A colour :data:`CLUTTER_COLOR_GAP` from every row of ``taken`` (K, 3) (the farthest of 50 draws if none)."""
+    best, best_gap = None, -1.0
+    for _ in range(50):
+        c = rng.uniform(0.05, 0.95, size=3)
+        gap = float(np.linalg.norm(taken - c, axis=1).min()) if len(taken) else np.inf
+        if gap > best_gap:
+            best, best_gap = c, gap
+        if gap >= CLUTTER_COLOR_GAP:
+            break
+    return (float(best[0]), float(best[1]), float(best[2]))
 
 
 def place_clutter(world, count: tuple[int, int], shapes: tuple[str, ...], half_m: tuple[float, float],
@@ -115,6 +125,8 @@ def place_clutter(world, count: tuple[int, int], shapes: tuple[str, ...], half_m
             and d.geom_xpos[g, 2] + m.geom_rbound[g] > -0.01
             and d.geom_xpos[g, 2] - m.geom_rbound[g] < CLUTTER_OBSTACLE_TOP]
     obstacles = [(d.geom_xpos[g, :2].copy(), float(m.geom_rbound[g])) for g in keep]
+    task = [g for g in range(m.ngeom) if world.geom_entity[g] not in clutter_ids | {0, 1, -1}]
+    taken = np.asarray(m.geom_rgba[task, :3], dtype=float).reshape(-1, 3)
     (x0, x1), (y0, y1) = CLUTTER_REGION
     used = {s: 0 for s in shapes}
     placed: list[ClutterDraw] = []
@@ -126,7 +138,7 @@ def place_clutter(world, count: tuple[int, int], shapes: tuple[str, ...], half_m
         ent, body, geom = slots[shape][used[shape]]
         size, radius, z = _clutter_size(rng, shape, float(rng.uniform(*half_m)))
         yaw = float(rng.uniform(0, 2 * np.pi))
-        rgb = tuple(float(c) for c in rng.uniform(0.05, 0.95, size=3))
+        rgb = _clutter_rgb(rng, taken)
         for _try in range(40):
             xy = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
             free = all(np.linalg.norm(xy - c) > r + radius + CLUTTER_CLEARANCE for c, r in obstacles)
@@ -146,10 +158,10 @@ def place_clutter(world, count: tuple[int, int], shapes: tuple[str, ...], half_m
         m.geom_rgba[geom, :3] = rgb
         obstacles.append((xy, radius))
         placed.append(ClutterDraw(entity=ent, shape=shape, pos=(float(xy[0]), float(xy[1]), z), yaw=yaw,
-                                  size=(float(size[0]), float(size[1]), float(size[2])),
-                                  rgb=(rgb[0], rgb[1], rgb[2])))
+                                  size=(float(size[0]), float(size[1]), float(size[2])), radius=radius,
+                                  rgb=rgb))
     return tuple(placed), skipped
 
 
-__all__ = ["CLUTTER_CLEARANCE", "CLUTTER_OBSTACLE_TOP", "CLUTTER_REGION", "CLUTTER_VIEW_MARGIN", "ClutterDraw",
-           "place_clutter"]
+__all__ = ["CLUTTER_CLEARANCE", "CLUTTER_COLOR_GAP", "CLUTTER_OBSTACLE_TOP", "CLUTTER_REGION", "CLUTTER_VIEW_MARGIN",
+           "ClutterDraw", "place_clutter"]

@@ -14,6 +14,8 @@ from hiwe.errors import ConfigError
 from hiwe.geometry.camera import deproject
 from hiwe.types import CameraFrame
 
+#: The table top's height in the world frame, metres (:mod:`hiwe.sim.world`: z = 0).
+TABLE_TOP_Z = 0.0
 #: Procedural texture patterns (``plain``: none).
 TEXTURES: tuple[str, ...] = ("plain", "wood", "tiles", "speckle", "checker", "stripes", "marble")
 
@@ -39,7 +41,7 @@ class TextureDraw:
 
 def apply_textures(frame: CameraFrame, table: TextureDraw | None, floor: TextureDraw | None, floor_z: float
                    ) -> np.ndarray:
-    """``frame.rgb`` with ``table`` on the table's pixels and ``floor`` on the floor's (a new (H, W, 3) uint8 array;
+    """``frame.rgb`` with ``table`` on the table top's pixels and ``floor`` on the floor's (a new (H, W, 3) uint8 array;
     ``frame.rgb`` itself when both are None): each pixel's shaded colour scaled by ``1 + contrast * (2 t - 1)``, ``t``
     the pattern at the pixel's world point: from its depth on the table (entity ``table``), from its ray's
     intersection with the floor plane at height ``floor_z`` (metres) where no entity is (the floor has no depth).
@@ -59,7 +61,8 @@ def apply_textures(frame: CameraFrame, table: TextureDraw | None, floor: Texture
         if len(vv):
             pts = deproject(np.stack([uu, vv], axis=1).astype(float), frame.depth[vv, uu].astype(float),
                             frame.K, frame.T_world_camera)
-            factor[vv, uu] = texture_factor(table, pts[:, 0], pts[:, 1])
+            top = pts[:, 2] > TABLE_TOP_Z - 0.005  # the top face only (its sides would streak)
+            factor[vv[top], uu[top]] = texture_factor(table, pts[top, 0], pts[top, 1])
     if floor is not None:
         vv, uu = np.nonzero(frame.segmentation < 0)
         xy, hit = plane_points(uu, vv, frame.K, frame.T_world_camera, floor_z)
@@ -112,12 +115,12 @@ def texture_value(tex: TextureDraw, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         plank = np.floor(v)
         rings = 0.5 + 0.5 * np.sin(2 * np.pi * (4.0 * v + 1.5 * _fbm(u * 0.5, v * 4.0, tex.seed)))
         shade = _lattice_noise(plank * 7.3, plank * 3.1, tex.seed + 9)
-        edge = np.minimum(v - plank, plank + 1 - v) < 0.03
-        return np.where(edge, 1.0, 0.55 * rings**3 + 0.45 * shade)
+        edge = np.minimum(v - plank, plank + 1 - v) < 0.03  # the dark seam between planks
+        return np.where(edge, 0.0, 0.2 + 0.45 * rings**3 + 0.35 * shade)
     if p == "tiles":  # square tiles with dark grout, each tile its own shade
         fu, fv = u - np.floor(u), v - np.floor(v)
         grout = np.minimum(np.minimum(fu, 1 - fu), np.minimum(fv, 1 - fv)) < 0.04
-        return np.where(grout, 1.0, 0.4 * _lattice_noise(np.floor(u) * 5.7, np.floor(v) * 2.9, tex.seed))
+        return np.where(grout, 0.0, 0.6 + 0.4 * _lattice_noise(np.floor(u) * 5.7, np.floor(v) * 2.9, tex.seed))
     if p == "speckle":  # granite-like: fine noise
         return _fbm(u * 6.0, v * 6.0, tex.seed, octaves=2)
     if p == "checker":
