@@ -11,7 +11,7 @@ from test_piper import READY, Clock
 
 from hiwe.errors import MotionPlanningError
 from hiwe.planning.protocol import parse_plan
-from hiwe.real.collision import SEGMENT_RADII, PathChecker
+from hiwe.real.collision import CARRIED, GRIPPER, SEGMENT_RADII, PathChecker
 from hiwe.real.dryrun import DryRunSDK
 from hiwe.real.execute import RealMotionConfig, execute_plan, plan_joint_paths, prepare_plan
 from hiwe.real.kinematics import PiperKinematics
@@ -147,6 +147,7 @@ def test_the_gripper_is_checked_on_free_moves_and_not_on_linear_ones():
             with pytest.raises(MotionPlanningError, match="move 3 of the plan: .*the gripper"):
                 execute_plan(arm, parse_plan(text, Workspace()), RealMotionConfig(replan=False),
                              checker=PathChecker(tip))
+            assert not _sent(sdk)
             # a pointed object is the planner's to come near (a pre-grasp beside it): the gripper may
             prepare_plan(arm, parse_plan(text, Workspace()), RealMotionConfig(replan=False),
                          checker=PathChecker(tip, objects={"thing": tip}))
@@ -195,20 +196,39 @@ def test_a_held_object_rides_with_the_gripper_and_must_clear_the_scene():
 def test_grasp_and_release_move_the_object_with_the_tcp():
     arm, _ = _arm()
     block = _block(arm)
-    checker = PathChecker(np.vstack([block, _cube((0.3, -0.4, 0.02))]),
-                          objects={"block": block, "empty": np.zeros((0, 3))})
+    far = _cube((0.3, -0.4, 0.02))
+    checker = PathChecker(np.vstack([block, far]), objects={"block": block, "empty": np.zeros((0, 3))})
     steps = plan_joint_paths(arm, parse_plan(PICK, Workspace()), RealMotionConfig(), arm.start_joints())
-    q_grasp, q_lift, q_carry = steps[2][-1], steps[4][-1], steps[5][-1]
-    assert checker.grasp(steps[1][-1]) is None and checker.width == 0.0  # 7 cm above the block: nothing held
+    q_grasp, q_carry = steps[2][-1], steps[5][-1]
+    assert checker.grasp(steps[1][-1]) is None and checker.width == 0.0  # 6 cm above the block: nothing held
     checker.reset()
-    assert checker.grasp(q_grasp) == "block"
+    assert checker.grasp(q_grasp) == "block" and checker.grasp(q_grasp) == "block"  # a second close keeps it
     assert checker.width == pytest.approx(0.03, abs=1e-6)  # the fingers stand at the block's width
-    assert checker.collision(q_grasp) is None  # the held block is no obstacle of its own gripper
+    assert np.array_equal(checker._scene, far)  # the block has left the scene
     checker.release(q_carry)
     assert checker.held is None and checker.width == checker.open_width
-    assert checker.collision(q_lift) is None  # where the block stood is free now
-    moved = checker._scene[len(checker._scene) - len(block):]
     T0, T1 = arm.kin.fk(q_grasp), arm.kin.fk(q_carry)
-    assert np.allclose(moved, (block - T0[:3, 3]) @ T0[:3, :3] @ T1[:3, :3].T + T1[:3, 3])
+    moved = (block - T0[:3, 3]) @ T0[:3, :3] @ T1[:3, :3].T + T1[:3, 3]
+    assert np.allclose(checker._scene, np.vstack([moved, far]))  # back in the scene where the TCP put it
+    assert checker.grasp(q_carry) == "block"  # and a close there takes hold of it again
     checker.reset()
-    assert checker.collision(q_lift, free=False) is None and len(checker._scene) == len(block) + 729
+    assert np.array_equal(checker._scene, np.vstack([block, far]))
+
+
+def test_the_carried_object_and_the_gripper_stay_above_the_table():
+    arm, _ = _arm()
+    block = _block(arm)
+    steps = plan_joint_paths(arm, parse_plan(PICK, Workspace()), RealMotionConfig(), arm.start_joints())
+    q_grasp, q_lift = steps[2][-1], steps[4][-1]
+
+    def table(z0):
+        return lambda p: np.asarray(p)[:, 2] - z0
+
+    checker = PathChecker(block, objects={"block": block}, table_height=table(0.0))
+    assert checker.grasp(q_grasp) == "block"
+    assert checker.collision(q_lift) is None  # lifted 6 cm: its bottom (5 cm below the TCP) 6 cm above the table
+    high = PathChecker(block, objects={"block": block}, table_height=table(0.08))
+    high.grasp(q_grasp)
+    part, gap, _ = high.collision(q_lift)
+    assert part == CARRIED and gap < 0  # a table 8 cm higher: the block's bottom would be in it, the fingers not
+    assert PathChecker(np.zeros((0, 3)), table_height=table(0.2)).collision(q_lift)[0] == GRIPPER  # fingers in it

@@ -17,9 +17,11 @@ On free-space moves (waypoints not ``linear``) the gripper and what it carries a
 - a ``close`` takes hold of the pointed object with the most cloud points between the fingers (at least
   :data:`MIN_HELD_POINTS`), with the unlabelled points joined to it close by (:data:`ATTACH_STEP`,
   :data:`ATTACH_REACH`: parts of it the segmentation missed): its points leave the scene and ride with the TCP,
-  and must stay ``gripper_clearance`` from the rest of it; the fingers then stand at that object's width. An
-  ``open`` puts them back into the scene where the TCP left them, and the fingers at the open width. A close with
-  nothing between the fingers holds nothing.
+  and must stay ``gripper_clearance`` from the rest of it (less the :data:`SEAM` where it stood against it) and
+  above the table; the fingers then stand at that object's width. An ``open`` puts its points back into the scene
+  where the TCP left them (a later close can take hold of it again), and the fingers at the open width. A close
+  with nothing between the fingers holds nothing. With the table plane (``table_height``) no gripper box reaches
+  below the table.
 
 Linear moves (approaches, lifts, pulls: the planner's contacts by design) check the links only; near a grasp it is
 HGM's collision filter that checks the gripper. Not modelled: a held object that swings or slips, and parts of the
@@ -29,6 +31,7 @@ scene the camera does not see. Frames: the arm's base frame, metres.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -47,6 +50,12 @@ MIN_HELD_POINTS = 3
 #: The gripper's and the carried object's clearance on free-space moves, metres: one 4 mm voxel of the sensor
 #: world's cloud.
 GRIPPER_CLEARANCE = 0.004
+#: Obstacle points within this of a pointed object's cloud are that object's, metres (the sensor world's 4 mm voxels:
+#: an object's cloud may hold voxel means and lifted seed points that are not points of the obstacle cloud).
+LABEL_RADIUS = 0.004
+#: While an object is held, the points that were this near it at the grasp (where it stood against the rest, a
+#: patch of a neighbouring surface taken with it) are not obstacles of the carried object, metres.
+SEAM = 0.015
 #: A held object also takes the unlabelled points joined to it (gaps up to ATTACH_STEP) within ATTACH_REACH of its
 #: points' bounding box, metres: its own points that the segmentation gave to no object.
 ATTACH_STEP, ATTACH_REACH = 0.012, 0.03
@@ -83,18 +92,22 @@ class PathChecker:
         objects: the pointed objects' clouds (name -> (M, 3), points of ``obstacles``): what a close can take hold
             of. None: nothing is ever held (a close only narrows the fingers).
         gripper: the gripper's box model (default :data:`hiwe.real.grasping.PIPER_GRIPPER`); None: the gripper is not
-            checked.
+            checked and a close holds nothing (the links alone).
         closing_axis: the TCP frame's axis the fingers close along (``x`` or ``y``, as the motion config's).
         open_width: the fingers' opening after an ``open`` (and at the start), metres.
         close_width: their opening after a ``close`` that holds nothing, metres.
         gripper_clearance: how far the gripper and the carried object must stay from the scene on free-space moves,
             metres (less than the links': a pre-grasp stands close to its object by design).
+        table_height: the fitted table plane's signed height of (N, 3) points, metres (the sensor world's
+            ``plane.height``): no gripper box corner below it, the carried object ``gripper_clearance`` above it
+            (the obstacle cloud leaves the table out). None: not checked.
     """
 
     def __init__(self, obstacles: np.ndarray, kinematics: PiperKinematics | None = None,
                  clearance: float = 0.01, *, objects: dict[str, np.ndarray] | None = None, gripper="piper",
                  closing_axis: str = "x", open_width: float = 0.07, close_width: float = 0.0,
-                 gripper_clearance: float = GRIPPER_CLEARANCE) -> None:
+                 gripper_clearance: float = GRIPPER_CLEARANCE,
+                 table_height: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
         if gripper == "piper":
             from hiwe.real.grasping import PIPER_GRIPPER
 
@@ -104,6 +117,7 @@ class PathChecker:
         self.clearance = float(clearance)
         self.gripper_clearance = float(gripper_clearance)
         self.gripper = gripper
+        self.table_height = table_height
         self.to_gripper = _TO_GRIPPER[closing_axis]
         self.open_width, self.close_width = float(open_width), float(close_width)
         self.labels = np.full(len(self.points), -1, dtype=int)
@@ -112,36 +126,43 @@ class PathChecker:
             tree = cKDTree(self.points)
             for k, name in enumerate(self.object_names):
                 pts = np.asarray(objects[name], dtype=float).reshape(-1, 3)
-                if len(pts):
-                    d, idx = tree.query(pts, distance_upper_bound=1e-6)
-                    self.labels[idx[np.isfinite(d)]] = k
+                if len(pts):  # an object's cloud may hold voxel means and seed points: every point near one
+                    for idx in tree.query_ball_point(pts, LABEL_RADIUS):
+                        self.labels[idx] = k
         self.reset()
 
     # --- state along a plan ---------------------------------------------------------------------------------
     def reset(self) -> None:
         """Back to the scene as observed: nothing held, the fingers open."""
+        self._pos = self.points.copy()  # where each point is now (a released object's where it was put)
         self._in_scene = np.ones(len(self.points), dtype=bool)
-        self._placed: list[np.ndarray] = []  # released objects, world frame
+        self._seam = np.zeros(len(self.points), dtype=bool)  # where the held object touched the rest at its grasp
         self.width = self.open_width
         self.held: str | None = None
+        self._mine = np.zeros(len(self.points), dtype=bool)
         self._carried = np.zeros((0, 3))  # the held object's points, TCP frame
         self._rebuild()
 
     def _rebuild(self) -> None:
-        self._scene = np.concatenate([self.points[self._in_scene], *self._placed])
+        self._scene = self._pos[self._in_scene]
         self.tree = cKDTree(self._scene) if len(self._scene) else None
-        self._others = self.points[self._in_scene & (self.labels < 0)]  # what the gripper must not come near
+        self._others = self._pos[self._in_scene & (self.labels < 0)]  # what the gripper must not come near
         self._others_tree = cKDTree(self._others) if len(self._others) else None
+        rest = self._pos[self._in_scene & ~self._seam]  # what the carried object must not come near
+        self._rest_tree = cKDTree(rest) if len(rest) else None
+        self._rest = rest
 
     def grasp(self, q: np.ndarray) -> str | None:
         """A ``close`` at joints ``q``: the pointed object with the most points between the fingers is held (see
-        the module docstring). Returns its name, or None when nothing is."""
+        the module docstring). Returns its name, or None when nothing is (a close while holding keeps holding)."""
+        if self.held is not None:
+            return self.held
         T = self.kin.fk(q)
-        self.held, self._carried, self.width = None, np.zeros((0, 3)), self.close_width
+        self._carried, self.width = np.zeros((0, 3)), self.close_width
         if not self.object_names or self.gripper is None:
             return None
         g = self.gripper
-        local = (self.points - T[:3, 3]) @ T[:3, :3] @ self.to_gripper.T
+        local = (self._pos - T[:3, 3]) @ T[:3, :3] @ self.to_gripper.T
         between = ((np.abs(local[:, 0]) <= self.open_width / 2 + 0.005)
                    & (np.abs(local[:, 1]) <= g.finger_half_width + 0.01)
                    & (local[:, 2] >= g.finger_base_z - 0.005) & (local[:, 2] <= g.finger_tip + 0.005)
@@ -152,8 +173,13 @@ class PathChecker:
         k = int(np.argmax(counts))
         mine = self._attached((self.labels == k) & self._in_scene)
         self.width = float(min(self.open_width, 2 * np.abs(local[between & (self.labels == k), 0]).max()))
-        self._carried = (self.points[mine] - T[:3, 3]) @ T[:3, :3]
+        self._carried = (self._pos[mine] - T[:3, 3]) @ T[:3, :3]
         self._in_scene &= ~mine
+        self._mine = mine
+        rest = np.flatnonzero(self._in_scene)
+        if len(rest):
+            d, _ = cKDTree(self._pos[mine]).query(self._pos[rest], distance_upper_bound=SEAM)
+            self._seam[rest[np.isfinite(d)]] = True
         self.held = self.object_names[k]
         self._rebuild()
         return self.held
@@ -162,50 +188,53 @@ class PathChecker:
         """``held`` (N,) bool and the unlabelled scene points joined to it: within :data:`ATTACH_STEP` of it, step
         by step, inside its bounding box grown by :data:`ATTACH_REACH` (the part of the object its segmentation
         left out; a cabinet behind a handle stays, beyond the reach)."""
-        lo, hi = self.points[held].min(axis=0) - ATTACH_REACH, self.points[held].max(axis=0) + ATTACH_REACH
+        lo, hi = self._pos[held].min(axis=0) - ATTACH_REACH, self._pos[held].max(axis=0) + ATTACH_REACH
         cand = np.flatnonzero(self._in_scene & (self.labels < 0)
-                              & np.all((self.points >= lo) & (self.points <= hi), axis=1))
+                              & np.all((self._pos >= lo) & (self._pos <= hi), axis=1))
         out = held.copy()
         if not len(cand):
             return out
-        tree, front = cKDTree(self.points[cand]), self.points[held]
+        tree, front = cKDTree(self._pos[cand]), self._pos[held]
         taken = np.zeros(len(cand), dtype=bool)
         while len(front):
             near = {j for js in tree.query_ball_point(front, ATTACH_STEP) for j in js}
             new = np.array(sorted(j for j in near if not taken[j]), dtype=int)
             taken[new] = True
-            front = self.points[cand[new]]
+            front = self._pos[cand[new]]
         out[cand[taken]] = True
         return out
 
     def release(self, q: np.ndarray) -> None:
-        """An ``open`` at joints ``q``: a held object stays where the TCP puts it (back in the scene), the fingers
-        open."""
-        if len(self._carried):
+        """An ``open`` at joints ``q``: a held object stays where the TCP puts it (back in the scene, where a later
+        close can take hold of it again), the fingers open."""
+        if self.held is not None:
             T = self.kin.fk(q)
-            self._placed.append(self._carried @ T[:3, :3].T + T[:3, 3])
+            self._pos[self._mine] = self._carried @ T[:3, :3].T + T[:3, 3]
+            self._in_scene |= self._mine
+            self._seam[:] = False
             self._rebuild()
         self.held, self._carried, self.width = None, np.zeros((0, 3)), self.open_width
+        self._mine = np.zeros(len(self.points), dtype=bool)
 
     # --- checks -------------------------------------------------------------------------------------------
     def collision(self, q: np.ndarray, free: bool = True) -> tuple[int, float, np.ndarray] | None:
-        """The first part at joints ``q`` (6,) radians nearer an obstacle than the clearance: (part, distance to its
-        surface in metres, the obstacle point), or None. Parts: 1 = the base, 2 = link 1, ..., then
-        :data:`GRIPPER` and :data:`CARRIED` (checked only when ``free``: a free-space move)."""
-        if self.tree is None:
-            return None
-        origins = [np.zeros(3)] + [F[:3, 3] for F in self.kin.frames(q)[:6]]
-        for i, (a, b) in enumerate(zip(origins[:-1], origins[1:])):
-            r = SEGMENT_RADII[i] + self.clearance
-            mid, half = (a + b) / 2, np.linalg.norm(b - a) / 2
-            near = self.tree.query_ball_point(mid, half + r)
-            if not near:
-                continue
-            pts = self._scene[near]
-            d = _segment_distances(pts, a, b)
-            k = int(np.argmin(d))
-            if d[k] < r:
-                return i + 1, float(d[k] - SEGMENT_RADII[i]), pts[k]
+        """The first part at joints ``q`` (6,) radians too near an obstacle (or, the gripper and the carried object,
+        below the table): (part, distance to its surface in metres, the obstacle point), or None. Parts: 1 = the
+        base, 2 = link 1, ..., then :data:`GRIPPER` and :data:`CARRIED` (checked only when ``free``: a free-space
+        move). A gripper hit's distance is 0 (the point is inside its grown boxes)."""
+        if self.tree is not None:
+            origins = [np.zeros(3)] + [F[:3, 3] for F in self.kin.frames(q)[:6]]
+            for i, (a, b) in enumerate(zip(origins[:-1], origins[1:])):
+                r = SEGMENT_RADII[i] + self.clearance
+                mid, half = (a + b) / 2, np.linalg.norm(b - a) / 2
+                near = self.tree.query_ball_point(mid, half + r)
+                if not near:
+                    continue
+                pts = self._scene[near]
+                d = _segment_distances(pts, a, b)
+                k = int(np.argmin(d))
+                if d[k] < r:
+                    return i + 1, float(d[k] - SEGMENT_RADII[i]), pts[k]
         if not free:
             return None
         T = self.kin.fk(q)
@@ -215,10 +244,16 @@ class PathChecker:
                 return hit
         if len(self._carried):
             world = self._carried @ T[:3, :3].T + T[:3, 3]
-            d, idx = self.tree.query(world, distance_upper_bound=self.gripper_clearance)
-            k = int(np.argmin(d))
-            if np.isfinite(d[k]):
-                return CARRIED, float(d[k]), self._scene[idx[k]]
+            if self.table_height is not None:
+                h = self.table_height(world)
+                k = int(np.argmin(h))
+                if h[k] < self.gripper_clearance:
+                    return CARRIED, float(h[k]), world[k]
+            if self._rest_tree is not None:
+                d, idx = self._rest_tree.query(world, distance_upper_bound=self.gripper_clearance)
+                k = int(np.argmin(d))
+                if np.isfinite(d[k]):
+                    return CARRIED, float(d[k]), self._rest[idx[k]]
         return None
 
     def _gripper_hit(self, T: np.ndarray) -> tuple[int, float, np.ndarray] | None:
@@ -230,13 +265,21 @@ class PathChecker:
         # about to be grasped) is no collision unless a finger sweeps into it (GripperModel's box order: tip +x,
         # tip -x, root +x, root -x, then the hand boxes)
         low[[0, 2], 0], high[[1, 3], 0] = low0[0, [0, 2], 0], high0[0, [1, 3], 0]
+        R = T[:3, :3] @ self.to_gripper.T  # gripper frame -> world
+        if self.table_height is not None:  # no box corner below the table
+            corners = np.stack([np.where(np.array(bits, bool), high, low)
+                                for bits in np.ndindex(2, 2, 2)], axis=1).reshape(-1, 3) @ R.T + T[:3, 3]
+            h = self.table_height(corners)
+            k = int(np.argmin(h))
+            if h[k] < 0:
+                return GRIPPER, float(h[k]), corners[k]
         if self._others_tree is None:
             return None
-        near = self._others_tree.query_ball_point(T[:3, 3], g.reach() + c)
+        near = self._others_tree.query_ball_point(T[:3, 3], g.reach() + c * np.sqrt(3))
         if not near:
             return None
         pts = self._others[near]
-        local = (pts - T[:3, 3]) @ T[:3, :3] @ self.to_gripper.T
+        local = (pts - T[:3, 3]) @ R
         inside = np.any(np.all((local[:, None, :] >= low) & (local[:, None, :] <= high), axis=2), axis=1)
         if not inside.any():
             return None
@@ -253,12 +296,21 @@ class PathChecker:
         path = np.atleast_2d(np.asarray(path, dtype=float))
         for n, q in enumerate(path):
             hit = self.collision(q, free)
-            if hit is not None:
-                part, gap, p = hit
-                raise MotionPlanningError(
-                    f"path point {n + 1} of {len(path)}: {part_name(part)} (arm segment {part}) comes "
-                    f"{gap * 100:.1f} cm from the scene at {np.round(p, 3).tolist()} m (clearance "
-                    f"{self.clearance * 100:.1f} cm): nothing was sent")
+            if hit is None:
+                continue
+            part, gap, p = hit
+            where = f"{np.round(p, 3).tolist()} m"
+            if part == GRIPPER:
+                what = (f"the gripper reaches below the table at {where}" if gap < 0 else
+                        f"the gripper comes within its {self.gripper_clearance * 100:.1f} cm clearance of the "
+                        f"scene at {where}")
+            elif part == CARRIED:
+                what = (f"the carried object comes {gap * 100:.1f} cm from the scene at {where} (clearance "
+                        f"{self.gripper_clearance * 100:.1f} cm, the table included)")
+            else:
+                what = (f"{part_name(part)} (arm segment {part}) comes {gap * 100:.1f} cm from the scene at {where} "
+                        f"(clearance {self.clearance * 100:.1f} cm)")
+            raise MotionPlanningError(f"path point {n + 1} of {len(path)}: {what}: nothing was sent")
 
     def check_steps(self, steps: list, linear: list[bool], q0: np.ndarray) -> None:
         """Check a prepared plan from joints ``q0``: its joint paths (free-space ones, ``linear`` False, with the
@@ -285,5 +337,5 @@ class PathChecker:
             self.reset()
 
 
-__all__ = ["ATTACH_REACH", "ATTACH_STEP", "CARRIED", "GRIPPER", "GRIPPER_CLEARANCE", "MIN_HELD_POINTS",
-           "SEGMENT_RADII", "PathChecker", "part_name"]
+__all__ = ["ATTACH_REACH", "ATTACH_STEP", "CARRIED", "GRIPPER", "GRIPPER_CLEARANCE", "LABEL_RADIUS", "MIN_HELD_POINTS",
+           "SEAM", "SEGMENT_RADII", "PathChecker", "part_name"]

@@ -66,6 +66,7 @@ class RealWorld:
         self.cloud = None  # the arm-free fused cloud of the last describe (HGM's cloud)
         self.obstacles = np.zeros((0, 3))  # the arm-free cloud above the table (the paths' collision check)
         self.objects: dict[str, np.ndarray] = {}  # each pointed object's part of it (what a close can hold)
+        self.plane = None  # the fitted table plane of the last describe
 
     def describe(self, obs: Observation, pointed: ObjectPoints2D, box: Workspace, seed: int = 0
                  ) -> SceneDescription:
@@ -84,6 +85,7 @@ class RealWorld:
         self.cloud = perceived.cloud
         pts = perceived.cloud.points
         self.obstacles = pts[perceived.plane.height(pts) > TABLE_CLEARANCE]
+        self.plane = perceived.plane
         self.objects = {name: c.points[perceived.plane.height(c.points) > TABLE_CLEARANCE]
                         for name, c in perceived.scene.objects.items()}
         return replace(scene, obstacles=perceived.obstacle_points(self.config.obstacle_points))
@@ -91,12 +93,13 @@ class RealWorld:
     def path_checker(self, kinematics: PiperKinematics | None = None, clearance: float = 0.01, *,
                      closing_axis: str = "x", open_width: float = 0.07, close_width: float = 0.0):
         """A :class:`~hiwe.real.collision.PathChecker` of the arm's paths against the last :attr:`obstacles`, with
-        the Piper's gripper and the pointed objects (:attr:`objects`) it can take hold of; ``closing_axis`` and the
-        widths as the motion config's."""
+        the Piper's gripper, the pointed objects (:attr:`objects`) it can take hold of and the table plane;
+        ``closing_axis`` and the widths as the motion config's."""
         from hiwe.real.collision import PathChecker
 
         return PathChecker(self.obstacles, kinematics, clearance, objects=self.objects, closing_axis=closing_axis,
-                           open_width=open_width, close_width=close_width)
+                           open_width=open_width, close_width=close_width,
+                           table_height=None if self.plane is None else self.plane.height)
 
     def close(self) -> None:
         """Release the self-filter's renderers."""
