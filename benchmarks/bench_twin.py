@@ -1,6 +1,6 @@
 """The paper's four real-cell tasks on the cell's MuJoCo twin, beside the paper's real-arm table.
 
-    python benchmarks/bench_twin.py --groups 3 --episodes 10 --output_dir outputs/bench_twin --write BENCHMARKS.md
+    python benchmarks/bench_twin.py --groups 3 --episodes 10 --write BENCHMARKS.md
 
 Runs ``hiwe real twin`` (each episode: the dry run of ``hiwe real run`` on the twin's camera frame, executed by the
 twin, judged by the task's check; resumable in ``--output_dir``) with the pointer and planner given (default: the
@@ -32,12 +32,13 @@ def main() -> None:
     ap.add_argument("--groups", type=int, default=3)
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--pointer", default="oracle")
-    ap.add_argument("--output_dir", default="outputs/bench_twin")
+    ap.add_argument("--output_dir", default=None, help="results (resumable; default outputs/bench_twin/<section>)")
     ap.add_argument("--write", default="")
     ap.add_argument("--section", default="real_twin", help="the BENCHMARKS.md section written")
     ap.add_argument("--extra", nargs=argparse.REMAINDER, default=[],
                     help="more hiwe real twin options (an ablation: --extra --hgm False)")
     args = ap.parse_args()
+    args.output_dir = args.output_dir or f"outputs/bench_twin/{args.section}"
     t0 = time.perf_counter()
     rc = hiwe(["real", "twin", "--groups", str(args.groups), "--episodes", str(args.episodes), "--output_dir",
                args.output_dir, "--pointer.backend", args.pointer, *args.extra])

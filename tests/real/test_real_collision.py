@@ -18,6 +18,10 @@ from hiwe.real.kinematics import PiperKinematics
 from hiwe.real.piper import PiperArm
 from hiwe.types import Workspace
 
+#: RRTConnect's wall-time budget in the re-planning tests: it returns as soon as it finds a path (well under the
+#: default 1 s here), the slack only keeps a loaded machine from failing them.
+SLACK = RealMotionConfig(replan_timeout_s=20.0)
+
 PLAN = """open
 move 0.30 0.15 0.10 approach=down yaw=0
 move 0.30 -0.15 0.10 approach=down yaw=0"""
@@ -75,7 +79,7 @@ def test_a_free_move_that_meets_the_scene_is_replanned_around_it():
     plan = parse_plan(PLAN, Workspace())
     straight = plan_joint_paths(arm, plan, RealMotionConfig(), arm.start_joints())
     assert checker.collision(straight[2][len(straight[2]) // 2]) is not None  # the straight way is blocked
-    records = execute_plan(arm, plan, checker=checker)
+    records = execute_plan(arm, plan, SLACK, checker=checker)
     assert [r["kind"] for r in records] == ["open", "move", "move"]
     assert records[2].get("replanned") and "replanned" not in records[1]
     qs = np.array([arm.sent[i]["q"] for i in range(len(arm.sent)) if "q" in arm.sent[i]])
@@ -154,6 +158,13 @@ def test_the_gripper_is_checked_on_free_moves_and_not_on_linear_ones():
         else:  # a linear move touches by design (an approach, a pull): links only
             execute_plan(arm, parse_plan(text, Workspace()), checker=PathChecker(tip))
     assert len(_sent(sdk)) > 10  # the refused plan sent nothing; the linear one ran
+    # at a move's goal (and start) the gripper stands where the planner put it, next to things on purpose
+    goal = plan_joint_paths(arm, parse_plan(PLAN, Workspace()), RealMotionConfig(), arm.start_joints())[1][-1]
+    T = arm.kin.fk(goal)
+    beside = PathChecker(_cube(T[:3, 3] + T[:3, 0] * 0.041 - T[:3, 2] * 0.01, half=0.004))  # on a finger
+    assert beside.collision(goal)[0] == GRIPPER
+    assert beside.path_collision(np.array([goal]), arm.start_joints(), free=True) is None
+    assert beside.path_collision(np.array([goal, goal]), goal - 0.5, free=True) is None  # within END_ZONE of it
 
 
 PICK = """open
@@ -189,7 +200,7 @@ def test_a_held_object_rides_with_the_gripper_and_must_clear_the_scene():
     execute_plan(arm, plan, checker=PathChecker(scene, objects=None))
     with pytest.raises(MotionPlanningError, match="move 6 of the plan, holding block: .*the carried object"):
         prepare_plan(arm, plan, RealMotionConfig(replan=False), checker=PathChecker(scene, objects={"block": block}))
-    records = execute_plan(arm, plan, checker=PathChecker(scene, objects={"block": block}))
+    records = execute_plan(arm, plan, SLACK, checker=PathChecker(scene, objects={"block": block}))
     assert records[-1].get("replanned")  # routed around with the block hanging below the fingers
 
 

@@ -228,3 +228,22 @@ def test_calibration_recovers_the_twins_camera_from_board_views_it_rendered():
     T_tcp_board = np.linalg.inv(kin.frames(qc)[-1]) @ kin.frames(qc)[5] @ T_fb
     np.testing.assert_allclose(res.T_gripper_board[:3, 3], T_tcp_board[:3, 3], atol=0.002)
     twin.close()
+
+
+def test_a_twin_run_resumes_only_its_own_settings(tmp_path):
+    import json as _json
+
+    from hiwe.errors import ConfigError
+    from hiwe.real.twin_eval import RESULTS_FILE, SETTINGS_FILE, run_twin_eval
+
+    def run(settings):  # no tasks: only the directory's checks run
+        return run_twin_eval((), 1, 1, tmp_path, lambda: "oracle", None, progress=False, settings=settings)
+
+    assert run({"hgm": True}) == [] and _json.loads((tmp_path / SETTINGS_FILE).read_text()) == {"hgm": True}
+    (tmp_path / RESULTS_FILE).write_text(_json.dumps({"task": "open_jar", "seed": 0, "success": True}) + "\n")
+    assert len(run({"hgm": True})) == 1  # the same settings resume
+    with pytest.raises(ConfigError, match="hgm differ"):
+        run({"hgm": False})  # another configuration's results are never mixed in
+    (tmp_path / SETTINGS_FILE).unlink()
+    with pytest.raises(ConfigError, match="unknown settings"):
+        run({"hgm": True})

@@ -46,6 +46,15 @@ class RealTwinConfig:
     motion: RealMotionConfig = field(default_factory=RealMotionConfig)
 
 
+def _settings(cfg: RealTwinConfig) -> dict:
+    """What the episodes' outcomes depend on (kept beside the results; a resume with other settings is refused)."""
+    import dataclasses
+
+    keep = ("cell", "obstacles", "hgm", "pointer", "planner", "safety", "motion")
+    return {k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v
+            for k, v in ((k, getattr(cfg, k)) for k in keep)}
+
+
 def cmd_real_twin(cfg: RealTwinConfig) -> int:
     """``hiwe real twin``: 0 when every episode ran (whatever its outcome)."""
     from hiwe.perception.config import make_pointer
@@ -68,7 +77,7 @@ def cmd_real_twin(cfg: RealTwinConfig) -> int:
                                 (lambda: "oracle") if oracle else (lambda: make_pointer(cfg.pointer)),
                                 make_planner_from_config(cfg.planner), progress=cfg.progress, motion=cfg.motion,
                                 safety=cfg.safety, T_base_camera=pose, video=cfg.video, viz=cfg.viz, world=world,
-                                hgm=hgm)
+                                hgm=hgm, settings=_settings(cfg))
     finally:
         if world is not None:
             world.close()

@@ -12,8 +12,9 @@ On free-space moves (waypoints not ``linear``) the gripper and what it carries a
 - the gripper is HGM's box model of it (:data:`hiwe.real.grasping.PIPER_GRIPPER`: palm, wrist and the two fingers
   at their present opening), each box grown by ``gripper_clearance`` (:data:`GRIPPER_CLEARANCE`) except the fingers'
   inner faces (what stands between the fingers is not in their way), in the TCP frame (fingers closing along its
-  x axis, or y with ``closing_axis="y"``), against the scene less the pointed objects: the planner brings the
-  gripper near those by design (a pre-grasp beside a drawer front), and must keep it clear of everything else;
+  x axis, or y with ``closing_axis="y"``), against the scene less the pointed objects, along the move but not within
+  :data:`END_ZONE` of its start or goal: the planner brings the gripper next to things there by design (a pre-grasp
+  beside a drawer front and its cabinet), and the sweep between is what nothing else checks;
 - a ``close`` takes hold of the pointed object with the most cloud points between the fingers (at least
   :data:`MIN_HELD_POINTS`), with the unlabelled points joined to it close by (:data:`ATTACH_STEP`,
   :data:`ATTACH_REACH`: parts of it the segmentation missed): its points leave the scene and ride with the TCP,
@@ -45,6 +46,10 @@ from hiwe.types import GripperCommand
 SEGMENT_RADII = (0.06, *LINK_RADII[:5])
 #: :meth:`PathChecker.collision`'s part numbers beyond the arm's segments (1 = the base, 2 .. 6 = links 1 .. 5).
 GRIPPER, CARRIED = len(SEGMENT_RADII) + 1, len(SEGMENT_RADII) + 2
+#: On a free-space move the gripper is not checked where the TCP is within this of the move's start or goal, metres:
+#: those poses are the planner's, next to an object on purpose (a pre-grasp beside a cabinet, a carry's start just
+#: above where the object stood); the sweep between them is what nothing else checks.
+END_ZONE = 0.03
 #: A close holds an object only with at least this many of its points between the fingers.
 MIN_HELD_POINTS = 3
 #: The gripper's and the carried object's clearance on free-space moves, metres: one 4 mm voxel of the sensor
@@ -217,11 +222,36 @@ class PathChecker:
         self._mine = np.zeros(len(self.points), dtype=bool)
 
     # --- checks -------------------------------------------------------------------------------------------
-    def collision(self, q: np.ndarray, free: bool = True) -> tuple[int, float, np.ndarray] | None:
+    def end_points(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """(2, 3) TCP positions at a move's start and goal joints (for :meth:`near_ends`)."""
+        return np.array([self.kin.fk(start)[:3, 3], self.kin.fk(goal)[:3, 3]])
+
+    def near_ends(self, q: np.ndarray, ends: np.ndarray | None) -> bool:
+        """Whether the TCP at joints ``q`` lies within :data:`END_ZONE` of either of a move's end TCPs ``ends``
+        (:meth:`end_points`); False without ends or without a gripper model."""
+        if ends is None or self.gripper is None:
+            return False
+        return bool(np.min(np.linalg.norm(ends - self.kin.fk(q)[:3, 3], axis=1)) < END_ZONE)
+
+    def path_collision(self, path: np.ndarray, start: np.ndarray, free: bool
+                       ) -> tuple[int, int, float, np.ndarray] | None:
+        """The first point of a move (``path`` (N, 6) from joints ``start``) that collides, as (point index, part,
+        gap, obstacle point), or None; on a free-space move the gripper is checked away from its ends."""
+        path = np.atleast_2d(np.asarray(path, dtype=float))
+        ends = self.end_points(start, path[-1]) if free and self.gripper is not None else None
+        for n, q in enumerate(path):
+            hit = self.collision(q, free, gripper=not self.near_ends(q, ends))
+            if hit is not None:
+                return (n, *hit)
+        return None
+
+    def collision(self, q: np.ndarray, free: bool = True, gripper: bool = True
+                  ) -> tuple[int, float, np.ndarray] | None:
         """The first part at joints ``q`` (6,) radians too near an obstacle (or, the gripper and the carried object,
         below the table): (part, distance to its surface in metres, the obstacle point), or None. Parts: 1 = the
         base, 2 = link 1, ..., then :data:`GRIPPER` and :data:`CARRIED` (checked only when ``free``: a free-space
-        move). A gripper hit's distance is 0 (the point is inside its grown boxes)."""
+        move; the gripper only with ``gripper``). A gripper hit's distance is 0 (the point is inside its grown
+        boxes)."""
         if self.tree is not None:
             origins = [np.zeros(3)] + [F[:3, 3] for F in self.kin.frames(q)[:6]]
             for i, (a, b) in enumerate(zip(origins[:-1], origins[1:])):
@@ -238,7 +268,7 @@ class PathChecker:
         if not free:
             return None
         T = self.kin.fk(q)
-        if self.gripper is not None:
+        if self.gripper is not None and gripper:
             hit = self._gripper_hit(T)
             if hit is not None:
                 return hit
@@ -286,18 +316,18 @@ class PathChecker:
         k = int(np.flatnonzero(inside)[0])
         return GRIPPER, 0.0, pts[k]
 
-    def check(self, path: np.ndarray, free: bool = False) -> None:
+    def check(self, path: np.ndarray, free: bool = False, start: np.ndarray | None = None) -> None:
         """Refuse a joint path (N, 6) radians whose any point collides, in the present state (before anything
-        moves); ``free``: a free-space move (the gripper and the carried object checked too).
+        moves); ``free``: a free-space move (the gripper, away from the move's ends, and the carried object checked
+        too; ``start``: the move's start joints, default its first point).
 
         Raises:
             MotionPlanningError: naming the path point, the part and the obstacle point.
         """
         path = np.atleast_2d(np.asarray(path, dtype=float))
-        for n, q in enumerate(path):
-            hit = self.collision(q, free)
-            if hit is None:
-                continue
+        found = self.path_collision(path, path[0] if start is None else start, free)
+        if found is not None:
+            n, *hit = found
             part, gap, p = hit
             where = f"{np.round(p, 3).tolist()} m"
             if part == GRIPPER:
@@ -328,7 +358,7 @@ class PathChecker:
                     (self.release if step is GripperCommand.OPEN else self.grasp)(q)
                     continue
                 try:
-                    self.check(step, free=not lin)
+                    self.check(step, free=not lin, start=q)
                 except MotionPlanningError as e:
                     held = f", holding {self.held}" if self.held else ""
                     raise MotionPlanningError(f"move {n + 1} of the plan{held}: {e}") from None
@@ -337,5 +367,5 @@ class PathChecker:
             self.reset()
 
 
-__all__ = ["ATTACH_REACH", "ATTACH_STEP", "CARRIED", "GRIPPER", "GRIPPER_CLEARANCE", "LABEL_RADIUS", "MIN_HELD_POINTS",
-           "SEAM", "SEGMENT_RADII", "PathChecker", "part_name"]
+__all__ = ["ATTACH_REACH", "ATTACH_STEP", "CARRIED", "END_ZONE", "GRIPPER", "GRIPPER_CLEARANCE", "LABEL_RADIUS",
+           "MIN_HELD_POINTS", "SEAM", "SEGMENT_RADII", "PathChecker", "part_name"]

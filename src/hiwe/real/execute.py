@@ -248,7 +248,7 @@ def _around_the_scene(arm: PiperArm, plan: Plan, steps: list, checker, cfg: Real
         for n, (step, path) in enumerate(zip(plan.steps, steps, strict=True)):
             if isinstance(path, GripperCommand):
                 (checker.release if path is GripperCommand.OPEN else checker.grasp)(q)
-            elif not step.linear and not all(checker.collision(p) is None for p in path):
+            elif not step.linear and checker.path_collision(path, q, free=True) is not None:
                 path = _replanned(n, q, path, arm, checker, cfg)
             out.append(path)
             if not isinstance(path, GripperCommand):
@@ -266,14 +266,15 @@ def _replanned(n: int, q: np.ndarray, path: np.ndarray, arm: PiperArm, checker, 
     from hiwe.real.collision import part_name
 
     kin, guard = guarded_kinematics(arm), arm.guard
+    ends = checker.end_points(q, path[-1])
     for end, qe in (("start", q), ("goal", path[-1])):
-        hit = checker.collision(qe)
+        hit = checker.collision(qe, gripper=False)  # the gripper is the planner's business at a move's ends
         if hit is not None:
             raise MotionPlanningError(f"move {n + 1} of the plan: its {end} joints already bring {part_name(hit[0])} "
                                       "into the scene (nothing to re-plan around): nothing was sent")
 
     def valid(x: np.ndarray) -> bool:
-        return guard.pose_problem(x) is None and checker.collision(x) is None
+        return guard.pose_problem(x) is None and checker.collision(x, gripper=not checker.near_ends(x, ends)) is None
 
     verts = rrtconnect(valid, kin.limits, q, path[-1], timeout_s=cfg.replan_timeout_s, seed=n,
                        resolution=cfg.step_rad / 2)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from hiwe.errors import failure_from_exception
+from hiwe.errors import ConfigError, failure_from_exception
 from hiwe.real.episode import run_real_episode
 from hiwe.real.execute import RealMotionConfig
 from hiwe.real.piper import PiperArm
@@ -27,6 +27,8 @@ from hiwe.real.twin import CellTwin, TwinCamera, TwinOraclePointer, TwinSDK
 from hiwe.real.twin_tasks import TWIN_TASKS, twin_task
 
 RESULTS_FILE = "results.jsonl"
+#: What the results were made with (see :func:`run_twin_eval`).
+SETTINGS_FILE = "settings.json"
 #: The paper's real-world success rates (%), Table "Zero-shot success rates in real-world manipulation".
 PAPER_REAL = {
     "HiWE": {"move_spray_bottle": 60.00, "open_drawer": 33.33, "open_jar": 56.67, "sort_object": 80.00},
@@ -116,14 +118,35 @@ def read_results(path: Path) -> list[dict]:
 
 def run_twin_eval(tasks: Iterable[str], groups: int, episodes: int, output_dir: str | Path,
                   make_pointer: Callable[[], Any], planner: Any, *, progress: bool = True,
-                  **episode_kw: Any) -> list[dict]:
+                  settings: dict | None = None, **episode_kw: Any) -> list[dict]:
     """Every task x trial group x episode not yet in ``results.jsonl`` (see the module docstring); returns all the
-    run's results (earlier ones included), in file order."""
+    run's results (earlier ones included), in file order.
+
+    ``settings`` (JSON-able: what the episodes depend on, the pointer, planner, world, HGM, motion and safety
+    options) is kept in ``<output_dir>/settings.json``; a directory whose results were made with other settings is
+    refused, so a resumed run never mixes two configurations' episodes.
+
+    Raises:
+        ConfigError: ``output_dir`` holds results of other settings.
+    """
     from tqdm import tqdm
 
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / RESULTS_FILE
+    if settings is not None:
+        mine = json.loads(json.dumps(settings, default=str, sort_keys=True))
+        kept = out / SETTINGS_FILE
+        if kept.exists():
+            theirs = json.loads(kept.read_text())
+            if theirs != mine:
+                diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+                raise ConfigError(f"{out}: its results were made with other settings ({', '.join(diff)} differ); "
+                                  f"choose another --output_dir, or remove {out} to start again")
+        elif path.exists() and read_results(path):
+            raise ConfigError(f"{out}: it holds results of unknown settings (no {SETTINGS_FILE}); choose another "
+                              "--output_dir, or remove it to start again")
+        kept.write_text(json.dumps(mine, indent=1, sort_keys=True) + "\n")
     done = {(r["task"], r["seed"]) for r in read_results(path)}
     if path.exists() and path.read_bytes()[-1:] not in (b"", b"\n"):
         with path.open("a") as fh:
@@ -180,5 +203,5 @@ def table(summary: dict[str, dict], label: str) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["PAPER_REAL", "RESULTS_FILE", "episode_seed", "read_results", "run_twin_episode", "run_twin_eval",
-           "summarize", "table"]
+__all__ = ["PAPER_REAL", "RESULTS_FILE", "SETTINGS_FILE", "episode_seed", "read_results", "run_twin_episode",
+           "run_twin_eval", "summarize", "table"]
