@@ -29,6 +29,10 @@ import numpy as np
 from hiwe.errors import MalformedFrameError
 from hiwe.stages import Stage as Stage  # re-exported: ``from hiwe.types import Stage`` keeps working
 
+#: Entity names of the pointing-data generator's clutter objects start with this and a space ("clutter 0"; see
+#: :class:`hiwe.sim.world.WorldConfig`): never an answer, a competitor in referring expressions.
+CLUTTER_PREFIX = "clutter"
+
 
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.asarray(a)

@@ -24,9 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hiwe.errors import ConfigError
-from hiwe.sim.world import CLUTTER_PREFIX
 from hiwe.tasks.colors import COLORS
-from hiwe.types import CameraFrame
+from hiwe.types import CLUTTER_PREFIX, CameraFrame
 
 #: First scene seed of each split (runs and scenes count up from here; the ranges never meet). Both lie above the
 #: evaluation's episode seeds of seed groups 0 .. 49 (``hiwe.eval.config.episode_seed``: group * 10,000 + episode),
@@ -148,7 +147,7 @@ def scene_samples(frame: CameraFrame, colors: dict[str, str], relevant: Sequence
         frame: the view, with segmentation.
         colors: entity -> colour name.
         relevant: the task's relevant objects (to name distractors' kind). Clutter entities (``clutter 0``, ...:
-            the data generator's distractors, :data:`hiwe.sim.world.CLUTTER_PREFIX`) are never named but count as
+            the data generator's distractors, :data:`hiwe.types.CLUTTER_PREFIX`) are never named but count as
             competitors: "the lime one" needs no lime clutter, "the leftmost object" no clutter further left.
         split: ``train`` or ``test`` (phrasings).
         rng: chooses among phrasings and position relations.

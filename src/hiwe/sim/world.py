@@ -33,7 +33,7 @@ from hiwe.sim.cameras import (
 )
 from hiwe.sim.robot import PANDA, RobotSpec
 from hiwe.sim.robot_world import ARM_KP, ARM_KV, RobotWorld
-from hiwe.types import CameraFrame
+from hiwe.types import CLUTTER_PREFIX, CameraFrame
 
 #: Task root in the world (robot base) frame, metres: RLBench's task origin, 0.27 m in front of the base.
 TASK_ROOT = np.array([0.27, 0.0, 0.0])
@@ -94,7 +94,6 @@ class WorldConfig:
 
 #: Clutter objects' shapes (MuJoCo geom types), each built at :data:`CLUTTER_MAX_HALF` (half extents, m).
 CLUTTER_SHAPES: tuple[str, ...] = ("sphere", "capsule", "ellipsoid")
-CLUTTER_PREFIX = "clutter"
 CLUTTER_MAX_HALF = 0.05
 #: Where parked clutter waits (world frame, m): far below the floor, in no camera's view.
 CLUTTER_PARK = np.array([0.0, 0.0, -5.0])
