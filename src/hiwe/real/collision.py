@@ -38,6 +38,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from hiwe.errors import MotionPlanningError
+from hiwe.geometry.camera import transform_points
 from hiwe.real.kinematics import PiperKinematics
 from hiwe.real.twin_model import LINK_RADII
 from hiwe.types import GripperCommand
@@ -142,7 +143,7 @@ class PathChecker:
         self._pos = self.points.copy()  # where each point is now (a released object's where it was put)
         self._in_scene = np.ones(len(self.points), dtype=bool)
         self._seam = np.zeros(len(self.points), dtype=bool)  # where the held object touched the rest at its grasp
-        self.width = self.open_width
+        self._set_width(self.open_width)
         self.held: str | None = None
         self._mine = np.zeros(len(self.points), dtype=bool)
         self._carried = np.zeros((0, 3))  # the held object's points, TCP frame
@@ -163,7 +164,8 @@ class PathChecker:
         if self.held is not None:
             return self.held
         T = self.kin.fk(q)
-        self._carried, self.width = np.zeros((0, 3)), self.close_width
+        self._carried = np.zeros((0, 3))
+        self._set_width(self.close_width)
         if not self.object_names or self.gripper is None:
             return None
         g = self.gripper
@@ -177,7 +179,7 @@ class PathChecker:
             return None
         k = int(np.argmax(counts))
         mine = self._attached((self.labels == k) & self._in_scene)
-        self.width = float(min(self.open_width, 2 * np.abs(local[between & (self.labels == k), 0]).max()))
+        self._set_width(float(min(self.open_width, 2 * np.abs(local[between & (self.labels == k), 0]).max())))
         self._carried = (self._pos[mine] - T[:3, 3]) @ T[:3, :3]
         self._in_scene &= ~mine
         self._mine = mine
@@ -214,12 +216,34 @@ class PathChecker:
         close can take hold of it again), the fingers open."""
         if self.held is not None:
             T = self.kin.fk(q)
-            self._pos[self._mine] = self._carried @ T[:3, :3].T + T[:3, 3]
+            self._pos[self._mine] = transform_points(T, self._carried)
             self._in_scene |= self._mine
             self._seam[:] = False
             self._rebuild()
-        self.held, self._carried, self.width = None, np.zeros((0, 3)), self.open_width
+        self.held, self._carried = None, np.zeros((0, 3))
+        self._set_width(self.open_width)
         self._mine = np.zeros(len(self.points), dtype=bool)
+
+    def follow(self, command: GripperCommand, q: np.ndarray) -> None:
+        """A plan's gripper command at joints ``q``: :meth:`release` for ``open``, :meth:`grasp` for ``close``."""
+        (self.release if command is GripperCommand.OPEN else self.grasp)(q)
+
+    def _set_width(self, width: float) -> None:
+        """The fingers' opening, metres, and the gripper's boxes at it (gripper frame, grown by the gripper
+        clearance but for the fingers' inner faces; computed once per opening, not per path point)."""
+        self.width = float(width)
+        if self.gripper is None:
+            return
+        g = dataclasses.replace(self.gripper, open_width=self.width, contact_tolerance=0.0, margin=0.0)
+        low0, high0 = g.boxes(np.array([self.width]))
+        c = self.gripper_clearance
+        low, high = low0[0] - c, high0[0] + c
+        # the fingers' inner faces are not grown: what stands between the open fingers (an object just let go, one
+        # about to be grasped) is no collision unless a finger sweeps into it (GripperModel's box order: tip +x,
+        # tip -x, root +x, root -x, then the hand boxes)
+        low[[0, 2], 0], high[[1, 3], 0] = low0[0, [0, 2], 0], high0[0, [1, 3], 0]
+        corners = np.stack([np.where(np.array(bits, bool), high, low) for bits in np.ndindex(2, 2, 2)], axis=1)
+        self._boxes = (low, high, corners.reshape(-1, 3), g.reach() + c * np.sqrt(3))
 
     # --- checks -------------------------------------------------------------------------------------------
     def end_points(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -252,8 +276,9 @@ class PathChecker:
         base, 2 = link 1, ..., then :data:`GRIPPER` and :data:`CARRIED` (checked only when ``free``: a free-space
         move; the gripper only with ``gripper``). A gripper hit's distance is 0 (the point is inside its grown
         boxes)."""
+        frames = self.kin.frames(q)
         if self.tree is not None:
-            origins = [np.zeros(3)] + [F[:3, 3] for F in self.kin.frames(q)[:6]]
+            origins = [np.zeros(3)] + [F[:3, 3] for F in frames[:6]]
             for i, (a, b) in enumerate(zip(origins[:-1], origins[1:])):
                 r = SEGMENT_RADII[i] + self.clearance
                 mid, half = (a + b) / 2, np.linalg.norm(b - a) / 2
@@ -267,13 +292,13 @@ class PathChecker:
                     return i + 1, float(d[k] - SEGMENT_RADII[i]), pts[k]
         if not free:
             return None
-        T = self.kin.fk(q)
+        T = frames[-1]  # the TCP (PiperKinematics.fk)
         if self.gripper is not None and gripper:
             hit = self._gripper_hit(T)
             if hit is not None:
                 return hit
         if len(self._carried):
-            world = self._carried @ T[:3, :3].T + T[:3, 3]
+            world = transform_points(T, self._carried)
             if self.table_height is not None:
                 h = self.table_height(world)
                 k = int(np.argmin(h))
@@ -287,25 +312,17 @@ class PathChecker:
         return None
 
     def _gripper_hit(self, T: np.ndarray) -> tuple[int, float, np.ndarray] | None:
-        g = dataclasses.replace(self.gripper, open_width=self.width, contact_tolerance=0.0, margin=0.0)
-        low0, high0 = g.boxes(np.array([self.width]))
-        c = self.gripper_clearance
-        low, high = low0[0] - c, high0[0] + c
-        # the fingers' inner faces are not grown: what stands between the open fingers (an object just let go, one
-        # about to be grasped) is no collision unless a finger sweeps into it (GripperModel's box order: tip +x,
-        # tip -x, root +x, root -x, then the hand boxes)
-        low[[0, 2], 0], high[[1, 3], 0] = low0[0, [0, 2], 0], high0[0, [1, 3], 0]
+        low, high, corners, reach = self._boxes
         R = T[:3, :3] @ self.to_gripper.T  # gripper frame -> world
         if self.table_height is not None:  # no box corner below the table
-            corners = np.stack([np.where(np.array(bits, bool), high, low)
-                                for bits in np.ndindex(2, 2, 2)], axis=1).reshape(-1, 3) @ R.T + T[:3, 3]
-            h = self.table_height(corners)
+            world = corners @ R.T + T[:3, 3]
+            h = self.table_height(world)
             k = int(np.argmin(h))
             if h[k] < 0:
-                return GRIPPER, float(h[k]), corners[k]
+                return GRIPPER, float(h[k]), world[k]
         if self._others_tree is None:
             return None
-        near = self._others_tree.query_ball_point(T[:3, 3], g.reach() + c * np.sqrt(3))
+        near = self._others_tree.query_ball_point(T[:3, 3], reach)
         if not near:
             return None
         pts = self._others[near]
@@ -355,7 +372,7 @@ class PathChecker:
         try:
             for n, (step, lin) in enumerate(zip(steps, linear, strict=True)):
                 if isinstance(step, GripperCommand):
-                    (self.release if step is GripperCommand.OPEN else self.grasp)(q)
+                    self.follow(step, q)
                     continue
                 try:
                     self.check(step, free=not lin, start=q)

@@ -247,7 +247,7 @@ def _around_the_scene(arm: PiperArm, plan: Plan, steps: list, checker, cfg: Real
     try:
         for n, (step, path) in enumerate(zip(plan.steps, steps, strict=True)):
             if isinstance(path, GripperCommand):
-                (checker.release if path is GripperCommand.OPEN else checker.grasp)(q)
+                checker.follow(path, q)
             elif not step.linear and checker.path_collision(path, q, free=True) is not None:
                 path = _replanned(n, q, path, arm, checker, cfg)
             out.append(path)

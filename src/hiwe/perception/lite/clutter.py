@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from hiwe.errors import ConfigError
+from hiwe.geometry.camera import project
 from hiwe.geometry.rotations import mat_to_quat, rot_about
 
 RGB = tuple[float, float, float]
@@ -46,12 +47,11 @@ CLUTTER_COLOR_GAP = 0.5
 def _in_view(world, cameras: tuple[str, ...], p: np.ndarray) -> bool:
     """Whether world point ``p`` projects inside every camera's image (margin :data:`CLUTTER_VIEW_MARGIN`)."""
     for cam in cameras:
-        K, T = world.intrinsics(cam), world.extrinsics(cam)
-        pc = np.linalg.inv(T) @ np.append(p, 1.0)
-        if pc[2] <= 0:
+        K = world.intrinsics(cam)
+        uv, z = project(p[None], K, world.extrinsics(cam))
+        if z[0] <= 0:
             return False
-        u, v = K[0, 0] * pc[0] / pc[2] + K[0, 2], K[1, 1] * pc[1] / pc[2] + K[1, 2]
-        w, h = 2 * K[0, 2], 2 * K[1, 2]
+        (u, v), w, h = uv[0], 2 * K[0, 2], 2 * K[1, 2]
         if not (CLUTTER_VIEW_MARGIN * w <= u <= (1 - CLUTTER_VIEW_MARGIN) * w
                 and CLUTTER_VIEW_MARGIN * h <= v <= (1 - CLUTTER_VIEW_MARGIN) * h):
             return False
