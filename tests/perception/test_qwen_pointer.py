@@ -119,3 +119,18 @@ def test_bad_checkpoints_are_config_errors(tmp_path, checkpoints):
         POINTERS.make("qwen", str(checkpoints["qwen2_vl"]), dtype="float7")
     with pytest.raises(ConfigError, match="options are"):
         POINTERS.make("qwen", str(checkpoints["qwen2_vl"]), base_url="http://127.0.0.1:1")
+
+
+def test_tiny_configs_scale_their_width_and_refuse_bad_sizes():
+    from hiwe.perception.tiny import tiny_config
+
+    for family in ("qwen2_vl", "qwen2_5_vl"):
+        cfg = tiny_config(family, 1000, hidden=128, layers=3)
+        text = cfg.text_config
+        assert (text.hidden_size, text.num_hidden_layers, text.intermediate_size) == (128, 3, 256)
+        head = text.hidden_size // text.num_attention_heads  # the rotary sections cover half a head
+        assert sum(text.rope_parameters["mrope_section"]) == head // 2
+    with pytest.raises(ConfigError, match="multiple of 64"):
+        tiny_config("qwen2_vl", 1000, hidden=96)
+    with pytest.raises(ConfigError, match="layers >= 1"):
+        tiny_config("qwen2_vl", 1000, layers=0)

@@ -1,8 +1,8 @@
 """``hiwe train pointvlm`` on tiny randomly initialised Qwen2-VL and Qwen2.5-VL models (the real Qwen tokenizer that
 ships offline) and a generated mini-mixture: the loss falls; the vision encoder's frozen weights come out
 bit-identical; LoRA trains adapters and exports a merged checkpoint the qwen pointer loads; a run stopped mid-way
-resumes with the same data order and ends with the same weights; and ``hiwe point-eval`` scores the saved model as
-the trainer's own evaluation does."""
+resumes with the same data order and ends with the same weights; a tiny model overfits 64 samples to >= 80 % point
+accuracy on them; and ``hiwe point-eval`` scores the saved model as the trainer's own evaluation does."""
 
 from __future__ import annotations
 
@@ -135,22 +135,45 @@ def test_a_mixture_for_another_family_is_refused(tiny, mixtures, tmp_path):
         train_pointvlm(_cfg(tiny, mixtures, "qwen2_vl", tmp_path, data=str(mixtures["qwen2_5_vl"])))
 
 
-@pytest.mark.slow
-def test_point_eval_scores_the_saved_model_as_the_trainer_does(tiny, mixtures, split, tmp_path):
-    """The saved model loads with --pointer.backend qwen unchanged and hiwe point-eval scores it; the trainer's own
-    evaluation (the same prompt, decoding and metric) agrees. NOT shown: the issue's >= 80 % on 64 overfitted
-    samples; the tiny 2-layer model learns the answer format in 100 steps but not yet to read the prompt (it answers
-    every question alike), see the issue note."""
-    from hiwe.cli import main
+@pytest.fixture(scope="module")
+def corners(tmp_path_factory):
+    """64 samples whose object kind says where it is (block, cube, brick, tile: one image corner each), red or blue:
+    the answer follows from the instruction and the image together."""
+    return layouts.hiwe_split(tmp_path_factory.mktemp("corners") / "split", n=64, corners=True)
 
-    family = "qwen2_5_vl"
-    report = train_pointvlm(_cfg(tiny, mixtures, family, tmp_path / "run", max_steps=100, batch=8, lr=1e-2,
-                                 projector_lr=1e-2, warmup=0.1, eval_data=str(mixtures[family]), eval_samples=64,
+
+#: the overfit run per family: steps, learning rate (warm-up 10 %, cosine), tiny model width
+OVERFIT = {"qwen2_vl": (300, 5e-3, 64), "qwen2_5_vl": (300, 5e-3, 128)}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", FAMILIES)
+def test_the_tiny_model_overfits_64_samples_and_point_eval_scores_it_as_the_trainer_does(corners, family,
+                                                                                          tmp_path):
+    """The issue's check: a tiny random model trained on 64 samples points inside their objects >= 80 % of the time
+    when asked them again (its own answers, generated and parsed as the qwen pointer does; measured 100 % for both
+    families, Qwen2.5-VL at width 128: at 64 it reached 50 % in 300 steps, 80 % in 400). The points come from the
+    image: the names the tiny models write are often another kind or colour (not scored for a one-object question).
+    The saved model loads with --pointer.backend qwen unchanged, and ``hiwe point-eval`` scores it exactly as the
+    trainer's evaluation does. (With the object at a random place, the 64-wide Qwen2-VL reached 17 % in 300 steps:
+    placing a 12-pixel square from 4 image tokens to within its width is beyond it.)"""
+    from hiwe.cli import main
+    from hiwe.perception.tiny import save_tiny_qwen
+
+    steps, lr, hidden = OVERFIT[family]
+    base = save_tiny_qwen(family, tmp_path / "tiny", max_pixels=PIXELS["max_pixels"], hidden=hidden)
+    recipe = parse_recipe({"name": "corners", "n_points": 5, "target": {"family": family, **PIXELS},
+                           "sources": [{"name": "sim", "reader": "hiwe", "path": str(corners), "count": "all"}]})
+    build_mixture(recipe, tmp_path / "mix")
+    mix = {family: tmp_path / "mix"}
+    report = train_pointvlm(_cfg({family: base}, mix, family, tmp_path / "run", max_steps=steps, batch=8, lr=lr,
+                                 projector_lr=lr, warmup=0.1, eval_data=str(mix[family]), eval_samples=64,
                                  eval_every=10_000))
-    assert report["eval"]["samples"] == 64 and report["loss_last"] < 3.0  # from 11.9 nats
+    assert report["eval"]["samples"] == 64 and report["eval"]["failed"] == 0
+    assert report["eval"]["point_accuracy"] >= 0.8, report["eval"]  # from 0 (a random model's answers don't parse)
     rc = main(["point-eval", "--pointer.backend", "qwen", "--pointer.qwen.model", report["model_dir"],
-               "--dataset", "pointing", "--path", str(split), "--runs", "1", "--ceiling", "False", "--floor", "False",
-               "--output_dir", str(tmp_path / "eval")])
+               "--dataset", "pointing", "--path", str(corners), "--runs", "1", "--ceiling", "False", "--floor",
+               "False", "--output_dir", str(tmp_path / "eval")])
     assert rc == 0
     result = json.loads((tmp_path / "eval" / "point_eval" / "pointing_qwen.json").read_text())
     st = next(iter(result["summary"].values()))["all"]

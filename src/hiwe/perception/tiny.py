@@ -34,31 +34,38 @@ def offline_tokenizer_dir() -> Path:
     return path
 
 
-def tiny_config(family: str, vocab_size: int):
-    """A config of ``family`` with text hidden 64, 2 layers and vision depth 2."""
+def tiny_config(family: str, vocab_size: int, hidden: int = 64, layers: int = 2):
+    """A config of ``family`` with text hidden ``hidden`` (a multiple of 64; MLP twice as wide), ``layers`` text
+    layers, 4 attention heads (2 key-value heads) and vision depth 2."""
     transformers = require("transformers", "vlm")
-    text = dict(vocab_size=vocab_size, hidden_size=64, intermediate_size=128, num_hidden_layers=2,
+    if hidden < 64 or hidden % 64 or layers < 1:
+        raise ConfigError(f"tiny model: hidden must be a multiple of 64 (got {hidden}), layers >= 1 (got {layers})")
+    k = hidden // 64  # the rotary sections (temporal, height, width) cover half of a head's 16 k channels
+    text = dict(vocab_size=vocab_size, hidden_size=hidden, intermediate_size=2 * hidden, num_hidden_layers=layers,
                 num_attention_heads=4, num_key_value_heads=2, max_position_embeddings=4096,
-                rope_parameters={"rope_type": "default", "rope_theta": 10000.0, "mrope_section": [2, 3, 3]})
+                rope_parameters={"rope_type": "default", "rope_theta": 10000.0, "mrope_section": [2 * k, 3 * k, 3 * k]})
     if family == "qwen2_vl":
-        vision = dict(depth=2, embed_dim=32, hidden_size=64, num_heads=2, mlp_ratio=2)
+        vision = dict(depth=2, embed_dim=32, hidden_size=hidden, num_heads=2, mlp_ratio=2)
         return transformers.Qwen2VLConfig(text_config=text, vision_config=vision, tie_word_embeddings=True, **_IDS)
     if family == "qwen2_5_vl":
-        vision = dict(depth=2, hidden_size=32, intermediate_size=64, num_heads=2, out_hidden_size=64,
+        vision = dict(depth=2, hidden_size=32, intermediate_size=64, num_heads=2, out_hidden_size=hidden,
                       fullatt_block_indexes=[1], window_size=56)
         return transformers.Qwen2_5_VLConfig(text_config=text, vision_config=vision, tie_word_embeddings=True,
                                              **_IDS)
     if family == "qwen3_vl":
-        text = {**text, "head_dim": 16, "rope_parameters": {**text["rope_parameters"], "mrope_interleaved": True}}
-        vision = dict(depth=2, hidden_size=32, intermediate_size=64, num_heads=2, out_hidden_size=64,
+        text = {**text, "head_dim": 16, "rope_parameters": {**text["rope_parameters"], "mrope_section": [2, 3, 3],
+                                                             "mrope_interleaved": True}}
+        vision = dict(depth=2, hidden_size=32, intermediate_size=64, num_heads=2, out_hidden_size=hidden,
                       deepstack_visual_indexes=[1], num_position_embeddings=64)
         return transformers.Qwen3VLConfig(text_config=text, vision_config=vision, tie_word_embeddings=True, **_IDS)
     raise ConfigError(f"unknown tiny family {family!r}; valid: {', '.join(TINY_FAMILIES)}")
 
 
-def save_tiny_qwen(family: str, directory: str | Path, seed: int = 0, max_pixels: int = 256 * 256) -> Path:
-    """Build a tiny random ``family`` model and save a complete checkpoint directory (model, tokenizer,
-    image-processor config) that :class:`~hiwe.perception.qwen.QwenPointer` loads.
+def save_tiny_qwen(family: str, directory: str | Path, seed: int = 0, max_pixels: int = 256 * 256, *,
+                   hidden: int = 64, layers: int = 2) -> Path:
+    """Build a tiny random ``family`` model (:func:`tiny_config`: ``hidden``, ``layers``) and save a complete
+    checkpoint directory (model, tokenizer, image-processor config) that :class:`~hiwe.perception.qwen.QwenPointer`
+    loads.
 
     Raises:
         ConfigError: an unknown family, or one the installed transformers lacks.
@@ -75,7 +82,7 @@ def save_tiny_qwen(family: str, directory: str | Path, seed: int = 0, max_pixels
         raise ConfigError(f"transformers {transformers.__version__} has no {cls_name}")
     tok = transformers.AutoTokenizer.from_pretrained(str(offline_tokenizer_dir()))
     torch.manual_seed(seed)
-    model = cls(tiny_config(family, len(tok))).eval()
+    model = cls(tiny_config(family, len(tok), hidden, layers)).eval()
     out = Path(directory)
     model.save_pretrained(out)
     tok.save_pretrained(out)
