@@ -44,6 +44,25 @@ def test_views_show_the_nearest_point_and_decoding_finds_a_voxel():
     assert np.abs(back - p).max() <= SCENE_HALF / 32 + 1e-9  # within half a voxel
 
 
+def test_the_workspace_cube_holds_every_demonstrated_pose_and_refuses_a_keyframe_outside(demo_store, demo_episode,
+                                                                                         monkeypatch):
+    from hiwe.bc import views
+    from hiwe.bc.train import load_samples
+    from hiwe.bc.views import augment_inside, inside
+
+    tcp = demo_episode.ee_pose[:, :3, 3]  # from the home pose (0.549, 0, 0.712) through the grasp and the lift
+    assert np.all(inside(tcp, margin=0.1))  # with the augmentation's translation to spare
+    rng = np.random.default_rng(0)
+    moved = [augment_inside(np.zeros((1, 3)), tcp[[0, -1]], np.eye(3)[None], rng, translate=0.3, yaw_deg=45)[1]
+             for _ in range(50)]
+    assert np.all(inside(np.concatenate(moved), views.SCENE_HALF / 64))  # redrawn until the targets stay inside
+    dirs = sorted(p.parent for p in demo_store.rglob("episode.json"))
+    assert len(load_samples(dirs, 0)) == len(effective_keyframes(demo_episode))
+    monkeypatch.setattr(views, "SCENE_HALF", 0.2)  # a cube whose top face (z 0.55) lies under the home pose
+    with pytest.raises(ConfigError, match="outside the policy's workspace cube"):
+        load_samples(dirs, 0)
+
+
 def test_rotation_bins_round_trip_to_within_a_bin():
     from scipy.spatial.transform import Rotation
 

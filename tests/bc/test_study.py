@@ -4,6 +4,7 @@ on a tiny configuration, and a rerun that finds every step done."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -44,5 +45,11 @@ def test_the_study_runs_end_to_end_and_resumes(tmp_path):
     assert again["table"] == summary["table"]
     assert (tmp_path / "s" / "eval" / "reference_2.jsonl").read_text() == rows  # no episode run twice
     assert (tmp_path / "s" / "policies" / "reference_2" / "policy.pt").stat().st_mtime == mtime
+    # more steps: the policies are trained again (the old ones kept aside) and evaluated again, once each
+    third = run_study(replace(cfg, steps=3), log=lambda *_: None)
+    assert (tmp_path / "s" / "policies" / "reference_2.stale1" / "policy.pt").stat().st_mtime == mtime
+    assert json.loads((tmp_path / "s" / "policies" / "reference_2" / "report.json").read_text())["steps"] == 3
+    assert all(third["table"]["reference"][n]["episodes"] == 1 for n in (1, 2))
+    assert len((tmp_path / "s" / "eval" / "reference_2.jsonl").read_text().splitlines()) == 2
     with pytest.raises(ConfigError, match="--sources"):
         DataScalingConfig(sources=("rlbench",))

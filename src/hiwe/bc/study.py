@@ -21,6 +21,7 @@ A rerun with the same options finds every finished step done (demonstrations, tr
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from dataclasses import asdict, dataclass
@@ -88,12 +89,19 @@ def _collect(cfg: DataScalingConfig, out: Path, log) -> dict:
 
 
 def _train(cfg: DataScalingConfig, out: Path, source: str, size: int, log) -> dict:
-    from hiwe.bc.train import TrainBCConfig, train_bc
+    from hiwe.bc.train import POLICY_FORMAT, TrainBCConfig, train_bc
 
     pdir = out / "policies" / f"{source}_{size}"
     done = pdir / "report.json"
-    if done.is_file() and json.loads(done.read_text()).get("finished"):
-        return json.loads(done.read_text())
+    if done.is_file():
+        r = json.loads(done.read_text())
+        if r.get("finished") and r.get("steps") == cfg.steps and r.get("format") == POLICY_FORMAT:
+            return r
+        if r.get("finished"):  # trained for other steps or by an older format: kept aside, trained again
+            n = 1 + sum(1 for _ in pdir.parent.glob(f"{pdir.name}.stale*"))
+            pdir.rename(pdir.with_name(f"{pdir.name}.stale{n}"))
+            log(f"train {source} {size}: the policy there was trained for {r.get('steps')} steps, format "
+                f"{r.get('format', 1)}; moved to {pdir.name}.stale{n}, training again")
     r = train_bc(TrainBCConfig(data=(str(out / "demos" / source),), tasks=cfg.tasks, max_demos=size, steps=cfg.steps,
                                batch=cfg.batch, output_dir=str(pdir), progress=cfg.progress, eval_every=cfg.steps))
     log(f"train {source} {size}: {r['wall_s']:.0f} s, loss {r['loss_first']:.2f} -> {r['loss_last']:.2f}")
@@ -106,7 +114,10 @@ def _evaluate(cfg: DataScalingConfig, out: Path, source: str, size: int, log) ->
 
     file = out / "eval" / f"{source}_{size}.jsonl"
     file.parent.mkdir(parents=True, exist_ok=True)
-    rows = [json.loads(x) for x in file.read_text().splitlines()] if file.is_file() else []
+    policy = hashlib.sha256((out / "policies" / f"{source}_{size}" / "policy.pt").read_bytes()).hexdigest()[:16]
+    # rows of an earlier policy of that name stay in the file, unread
+    rows = [r for r in (json.loads(x) for x in file.read_text().splitlines()) if r.get("policy") == policy] \
+        if file.is_file() else []
     seen = {(r["task"], r["seed"]) for r in rows}
     agent = None
     for task in cfg.tasks:
@@ -127,7 +138,7 @@ def _evaluate(cfg: DataScalingConfig, out: Path, source: str, size: int, log) ->
                 except Exception as e:  # noqa: BLE001 - one episode's bug is recorded; the study goes on
                     row = {"task": task, "seed": seed, "success": False, "failed_stage": "error",
                            "reason": f"{type(e).__name__}: {e}", "keyframes": 0}
-                row["wall_s"] = round(time.perf_counter() - t0, 2)
+                row["wall_s"], row["policy"] = round(time.perf_counter() - t0, 2), policy
                 with open(file, "a") as f:
                     f.write(json.dumps(row) + "\n")
                 rows.append(row)

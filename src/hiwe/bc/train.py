@@ -28,8 +28,9 @@ import numpy as np
 
 from hiwe.errors import ConfigError
 
-#: format version of policy.pt; the loader refuses others
-POLICY_FORMAT = 1
+#: format version of policy.pt; the loader refuses others (2: the workspace cube of hiwe.bc.views grew to hold the
+#: home TCP; a format-1 policy would decode its heatmaps into the wrong cube)
+POLICY_FORMAT = 2
 #: points kept per observation cloud (a seeded random subset)
 CLOUD_POINTS = 16384
 
@@ -114,16 +115,28 @@ def select_demos(cfg: TrainBCConfig) -> tuple[list[Path], list[Path]]:
 
 
 def load_samples(dirs: list[Path], seed: int) -> list:
-    """The keyframe samples of the episodes in ``dirs``, clouds cut to :data:`CLOUD_POINTS` (seeded)."""
+    """The keyframe samples of the episodes in ``dirs``, clouds cut to :data:`CLOUD_POINTS` (seeded).
+
+    Raises:
+        ConfigError: a keyframe or an observation's TCP outside the policy's workspace cube
+            (:mod:`hiwe.bc.views`), which its heatmaps could not point at.
+    """
     from dataclasses import replace
 
     from hiwe.bc.data import episode_samples
+    from hiwe.bc.views import SCENE_CENTER, SCENE_HALF, inside
     from hiwe.demos.episode import Episode
 
     rng = np.random.default_rng(seed)
     out = []
     for d in dirs:
         for s in episode_samples(Episode.load(d)):
+            if not np.all(inside(np.stack([s.target_position, s.tcp]))):
+                raise ConfigError(
+                    f"{d}: a keyframe at {np.round(s.target_position, 3).tolist()} m (from the TCP at "
+                    f"{np.round(s.tcp, 3).tolist()} m) lies outside the policy's workspace cube (centre "
+                    f"{SCENE_CENTER.tolist()} m, half-size {SCENE_HALF} m, hiwe.bc.views): its heatmaps cannot point "
+                    "there")
             if len(s.points) > CLOUD_POINTS:
                 keep = rng.choice(len(s.points), CLOUD_POINTS, replace=False)
                 s = replace(s, points=s.points[keep], colors=s.colors[keep])
@@ -139,13 +152,13 @@ def make_batch(samples: list, res: int, rng: np.random.Generator | None, *, tran
     import torch
 
     from hiwe.bc.model import heatmap_targets, word_batch
-    from hiwe.bc.views import SCENE_CENTER, SCENE_HALF, augment, project, render_views
+    from hiwe.bc.views import SCENE_CENTER, SCENE_HALF, augment_inside, project, render_views
 
     views, states, uvs, rots, pos = [], [], [], [], []
     for s in samples:
         pts, targets, R = s.points, np.stack([s.target_position, s.tcp]), s.target_rotation[None]
         if rng is not None:
-            pts, targets, R = augment(pts, targets, R, rng, translate=translate, yaw_deg=yaw_deg)
+            pts, targets, R = augment_inside(pts, targets, R, rng, translate=translate, yaw_deg=yaw_deg)
         views.append(render_views(pts, s.colors, res))
         states.append([1.0 if s.gripper_open else 0.0, *((targets[1] - SCENE_CENTER) / SCENE_HALF)])
         uvs.append(project(targets[:1], res)[:, 0])
@@ -254,7 +267,8 @@ def train_bc(cfg: TrainBCConfig, *, command: str = "") -> dict:
     out = Path(cfg.output_dir)
     train_dirs, val_dirs = select_demos(cfg)
     identity = {"train": [str(p.resolve()) for p in train_dirs], "val": [str(p.resolve()) for p in val_dirs],
-                "res": cfg.res, "width": cfg.width, "layers": cfg.layers, "seed": cfg.seed, "steps": cfg.steps}
+                "res": cfg.res, "width": cfg.width, "layers": cfg.layers, "seed": cfg.seed, "steps": cfg.steps,
+                "format": POLICY_FORMAT}
     train_s, val_s = load_samples(train_dirs, cfg.seed), load_samples(val_dirs, cfg.seed + 1)
     if not train_s:
         raise ConfigError("the training demonstrations have no keyframes")
@@ -319,7 +333,8 @@ def train_bc(cfg: TrainBCConfig, *, command: str = "") -> dict:
     with open(out / "history.jsonl", "w") as f:
         f.writelines(json.dumps(h) + "\n" for h in history)
     losses_ = [h["loss"] for h in history if "loss" in h]
-    report = {"steps": step, "of": cfg.steps, "finished": step >= cfg.steps, "wall_s": round(wall, 1),
+    report = {"format": POLICY_FORMAT, "steps": step, "of": cfg.steps, "finished": step >= cfg.steps,
+              "wall_s": round(wall, 1),
               "steps_per_s": round(step / wall, 3) if wall else None,
               "train_demos": len(train_dirs), "val_demos": len(val_dirs), "train_samples": len(train_s),
               "val_samples": len(val_s), "loss_first": losses_[0] if losses_ else None,

@@ -11,6 +11,12 @@ view by :func:`project` and a 3D position is recovered from three view points by
 Augmentation (:func:`augment`): one random rigid motion of the whole scene per sample, a translation within
 +-``translate`` metres per axis and a rotation about the vertical through the cube's centre within
 +-``yaw_deg``, applied to the cloud and the targets alike (RVT's SE(3) augmentation).
+
+The cube must hold every position a policy predicts: a heatmap cannot point outside its image, and a target
+outside the cube is learnt as the cube's edge. It spans x -0.10..0.90, y -0.50..0.50, z -0.15..0.85 m: the Panda's
+home TCP (0.549, 0, 0.712) and the tasks' keyframes with the augmentation's 0.1 m to spare (format-1 policies used
+a cube 0.45 m in half-size centred at z 0.25, whose top face, z 0.70, lay under the home TCP: the keyframes that
+close the gripper at home were learnt 2 cm lower and further out, where IK found no solution).
 """
 
 from __future__ import annotations
@@ -21,8 +27,8 @@ from hiwe.geometry.camera import deproject
 from hiwe.geometry.rotations import rot_about
 
 #: workspace cube, robot base frame, metres
-SCENE_CENTER = np.array([0.40, 0.0, 0.25])
-SCENE_HALF = 0.45
+SCENE_CENTER = np.array([0.40, 0.0, 0.35])
+SCENE_HALF = 0.50
 #: (u axis, v axis, view axis) per view: indices into xyz and signs
 _AXES = (((1, 1.0), (0, 1.0), (2, -1.0)),   # top: u = +y, v = +x, looking down
          ((1, 1.0), (2, -1.0), (0, 1.0)),   # front: u = +y, v = -z, looking along +x
@@ -46,6 +52,11 @@ def cloud_from_frames(rgb: list[np.ndarray], depth: list[np.ndarray], K: list[np
 def _norm(points: np.ndarray) -> np.ndarray:
     """World points -> cube coordinates in [-1, 1]."""
     return (np.asarray(points, float) - SCENE_CENTER) / SCENE_HALF
+
+
+def inside(points: np.ndarray, margin: float = 0.0) -> np.ndarray:
+    """(N,) whether each of the (N, 3) world points lies inside the cube, ``margin`` metres from its faces."""
+    return np.all(np.abs(np.asarray(points, float) - SCENE_CENTER) < SCENE_HALF - margin, axis=-1)
 
 
 def project(points: np.ndarray, res: int) -> np.ndarray:
@@ -106,3 +117,15 @@ def augment(points: np.ndarray, targets: np.ndarray, rotations: np.ndarray, rng:
         return (x - SCENE_CENTER) @ R.T + SCENE_CENTER + t
 
     return move(points), move(targets), R @ rotations
+
+
+def augment_inside(points: np.ndarray, targets: np.ndarray, rotations: np.ndarray, rng: np.random.Generator, *,
+                   translate: float = 0.1, yaw_deg: float = 45.0,
+                   tries: int = 10) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`augment`, redrawn until every moved target stays inside the cube (half a voxel of 64 from its faces);
+    after ``tries`` draws that all leave it, the sample unmoved."""
+    for _ in range(tries):
+        p, t, r = augment(points, targets, rotations, rng, translate=translate, yaw_deg=yaw_deg)
+        if np.all(inside(t, SCENE_HALF / 64)):
+            return p, t, r
+    return points, targets, rotations
