@@ -135,6 +135,9 @@ def main() -> int:
     ap.add_argument("--splits", default=",".join(SPLITS), help="comma list of test splits")
     ap.add_argument("--reps", type=int, default=50, help="latency repetitions per thread count")
     ap.add_argument("--absent-scenes", type=int, default=5, help="scenes per task for the absent-object check")
+    ap.add_argument("--look", default="plain",
+                    help="the training look whose test splits are scored (hiwe point-eval --look: plain or textured; "
+                         "test_appearance and test_clutter are the same for both)")
     ap.add_argument("--write", help="BENCHMARKS.md to update (section 'lite')")
     a = ap.parse_args()
     import torch
@@ -150,7 +153,7 @@ def main() -> int:
     results = {}
     for split in [s for s in a.splits.split(",") if s]:
         cfg = PointEvalConfig(pointer=PointerConfig(backend="lite", lite=LitePointerConfig(checkpoint=a.checkpoint)),
-                              dataset="pointing", split=split, runs=a.runs,
+                              dataset="pointing", split=split, runs=a.runs, look=a.look,
                               scenes=a.combo_scenes if split == "test_combo" else a.scenes,
                               output_dir="outputs/bench_lite")
         ts = time.perf_counter()
@@ -183,7 +186,7 @@ def main() -> int:
         "## Lite pointer (`benchmarks/bench_lite.py`)",
         "",
         f"Command: `python benchmarks/bench_lite.py --scenes {a.scenes} --combo-scenes {a.combo_scenes} --runs "
-        f"{a.runs} --write BENCHMARKS.md` "
+        f"{a.runs}{'' if a.look == 'plain' else ' --look ' + a.look} --write BENCHMARKS.md` "
         f"(commit {git_rev()}). Machine: {machine()}; torch {torch.__version__}, Python {platform.python_version()}.",
         "",
         "The lite pointer (`--pointer.backend lite`, the offline default) sees the RGB image and the instruction "

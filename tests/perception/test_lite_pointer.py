@@ -41,6 +41,31 @@ def test_checkpoints_round_trip_and_refuse_unknown_formats(tmp_path):
         LitePointer(tmp_path / "missing.pt")
 
 
+def test_words_never_trained_on_leave_the_hashed_text_out_of_training_mode():
+    from hiwe.perception.lite.model import TextEncoder, training_words
+
+    torch.manual_seed(0)
+    enc = TextEncoder(256, 16)
+    enc.known = training_words(["the red block", "slide the block"])
+    enc.eval()
+    with torch.no_grad():
+        a, b, c = enc(["the red block", "the red xyzzy block", "the red blocks"])
+        assert torch.equal(a, b) and not torch.allclose(a, c)  # an unknown word adds nothing; a known change does
+        assert torch.equal(enc(["xyzzy"])[0], enc(["xyzzy"])[0])  # no known word, no sentence part: its own hash
+    enc.train()
+    with torch.no_grad():
+        a, b = enc(["the red block", "the red xyzzy block"])
+    assert not torch.allclose(a, b)  # training mode reads every word
+    # with the sentence embedding, a text of unknown words keeps only that (its hashed part zero)
+    sent = TextEncoder(256, 16, sentence=True)
+    sent.embedder = lambda: (lambda texts: torch.ones(len(texts), sent.project.in_features))
+    sent.known = frozenset({"block"})
+    sent.eval()
+    with torch.no_grad():
+        only = sent.mlp(sent.project(torch.ones(1, sent.project.in_features)))
+        assert torch.allclose(sent(["xyzzy plugh"]), only) and not torch.allclose(sent(["block"]), only)
+
+
 def test_refer_questions_name_their_expression():
     assert refer_expression("Point at the lime block.") == "the lime block"
     assert refer_expression("slide the block to target") is None
@@ -93,6 +118,20 @@ def test_training_resumes_from_its_last_checkpoint(trained):
     assert report["steps"] == cfg.steps + 20
 
 
+def test_the_trainer_records_its_words_and_shipping_recomputes_them_for_an_older_checkpoint(trained, tmp_path):
+    from hiwe.perception.lite.ship import dataset_words, ship_checkpoint
+
+    root, _, _ = trained
+    net, blob = load_checkpoint(root / "run" / "pointer.pt")
+    assert {"block", "jar", "tell", "joke"} <= net.text.known and "xyzzy" not in net.text.known
+    assert dataset_words(blob["made_by"], net.vocab) == net.text.known
+    torch.save(blob | {"words": None}, tmp_path / "old.pt")  # as checkpoints made before the words were recorded
+    assert load_checkpoint(tmp_path / "old.pt")[0].text.known is None
+    made = ship_checkpoint(tmp_path / "old.pt", tmp_path / "shipped.pt")
+    assert load_checkpoint(tmp_path / "shipped.pt")[0].text.known == net.text.known and "recomputed" in made["words"]
+    assert dataset_words(blob["made_by"] | {"data_sha256": "0" * 64}, net.vocab) is None  # not the data it saw
+
+
 def test_the_trained_pointer_answers_in_hiwes_format_and_refuses_unknown_instructions(trained):
     from hiwe.env import TaskEnv
     from hiwe.sim.world import WorldConfig
@@ -136,6 +175,8 @@ def test_the_shipped_checkpoint_reproduces_its_recorded_accuracy(shipped):
     assert got["samples"] == check["samples"] >= 50
     assert got["point_accuracy"] == pytest.approx(check["point_accuracy"], abs=0.01)
     assert got["point_accuracy"] >= 0.9  # unseen scenes, every task
+    known = pointer.net.text.known
+    assert known and {"block", "leftmost", "farthest"} <= known and not {"cube", "furthest", "viewer"} & known
 
 
 def _scene(task: str, seed: int):

@@ -84,9 +84,21 @@ def text_features(text: str, buckets: int, words: list[str] | None = None) -> li
     return [zlib.crc32(g.encode()) % buckets for g in grams] or [0]
 
 
+def training_words(texts) -> frozenset[str]:
+    """The words (lower case, letters only) of ``texts``: what a network's :attr:`TextEncoder.known` holds."""
+    return frozenset(w for t in texts for w in _words(t))
+
+
 class TextEncoder(nn.Module):
     """Hashed bag of words and trigrams (+ a projection of the frozen sentence embedding when ``sentence``) ->
-    (B, text_dim) embedding."""
+    (B, text_dim) embedding.
+
+    ``known``: the words of the training texts (:func:`training_words`; None for checkpoints made before it was
+    recorded: every word is used). Out of training mode a word outside it is left out of the hashed part with its
+    trigrams: its buckets were trained only by the words and trigrams it collides with, so it adds noise (measured on
+    the held-out phrasings: 84.0 -> 87.2 % point accuracy for the shipped checkpoint, seeds unchanged). With the
+    sentence embedding, a text without a known word gets a zero hashed part, as the sentence-only rows of training.
+    """
 
     def __init__(self, buckets: int, dim: int, sentence: bool = False, sentence_only: float = 0.3) -> None:
         super().__init__()
@@ -94,6 +106,7 @@ class TextEncoder(nn.Module):
         self.bag = nn.EmbeddingBag(buckets, dim, mode="mean")
         self.mlp = nn.Sequential(nn.Linear(dim, dim), nn.ReLU(), nn.Linear(dim, dim))
         self.sentence_only = sentence_only
+        self.known: frozenset[str] | None = None
         if sentence:
             from hiwe.perception.lite.sentence import DIM, shared_encoder
 
@@ -106,10 +119,14 @@ class TextEncoder(nn.Module):
         """(B, dim) embeddings; ``word_dropout``: in training, drop each word with this probability (one kept at
         least), so that no single word carries an instruction (and, with the sentence embedding, drop the hashed
         part of a row with probability ``sentence_only``)."""
-        ids, offsets = [], []
+        ids, offsets, blank = [], [], []
         for t in texts:
             offsets.append(len(ids))
             words = _words(t)
+            if self.known is not None and not self.training:
+                kept = [w for w in words if w in self.known]
+                blank.append(not kept and self.project is not None)
+                words = kept or ([] if self.project is not None else words)
             if word_dropout > 0 and self.training and len(words) > 1:
                 keep = (torch.rand(len(words)) >= word_dropout).tolist()
                 if not any(keep):
@@ -118,6 +135,8 @@ class TextEncoder(nn.Module):
             ids += text_features(t, self.buckets, words)
         device = self.bag.weight.device
         x = self.bag(torch.tensor(ids, device=device), torch.tensor(offsets, device=device))
+        if any(blank):
+            x = x * torch.tensor([[0.0] if b else [1.0] for b in blank], device=device)
         if self.project is not None:
             if word_dropout > 0 and self.training and self.sentence_only > 0:
                 keep = (torch.rand(len(texts), 1, device=device) >= self.sentence_only).float()

@@ -41,7 +41,8 @@ def save_checkpoint(path: str | Path, net: Any, *, made_by: dict, extra: dict | 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     blob = {"format": FORMAT, "format_version": FORMAT_VERSIONS[-1], "vocab": list(net.vocab),
-            "net_config": net.config.as_dict(), "state_dict": net.state_dict(), "made_by": dict(made_by)}
+            "net_config": net.config.as_dict(), "state_dict": net.state_dict(), "made_by": dict(made_by),
+            "words": None if net.text.known is None else sorted(net.text.known)}
     tmp = path.with_suffix(path.suffix + ".tmp")
     torch.save(blob | (extra or {}), tmp)
     tmp.replace(path)
@@ -72,6 +73,7 @@ def load_checkpoint(path: str | Path) -> tuple[Any, dict]:
                           f"reads ({', '.join(map(str, FORMAT_VERSIONS))}); retrain it or use a matching hiwe")
     net = LitePointNet(blob["vocab"], LiteNetConfig(**blob["net_config"]))
     net.load_state_dict(blob["state_dict"])
+    net.text.known = frozenset(blob["words"]) if blob.get("words") else None
     net.eval()
     return net, blob
 

@@ -30,6 +30,27 @@ def check_accuracy(net, spec: dict | None = None, n_points: int = 5) -> dict:
     return evaluate(net, items, n_points)
 
 
+def dataset_words(made_by: dict, vocab: list[str]) -> frozenset[str] | None:
+    """The known words (:attr:`hiwe.perception.lite.model.TextEncoder.known`) of a checkpoint trained before the
+    trainer recorded them, recomputed as the trainer would have: the instructions of its training split as it read
+    them (``made_by``'s data directory, less ``--exclude_tasks``, up to ``--max_samples``), its vocabulary and the
+    off-task instructions. None when that split is not here, is not the one trained on (sha256), or is RoboRefIt."""
+    from hiwe.perception.lite.model import training_words
+    from hiwe.perception.lite.samples import read_manifest
+    from hiwe.perception.lite.sources import NEGATIVE_INSTRUCTIONS
+
+    config = made_by.get("config", {})
+    train = Path(made_by.get("data", "")) / "train"
+    if config.get("data_format", "hiwe") != "hiwe" or not (train / "data.jsonl").is_file():
+        return None
+    if read_manifest(train).get("sha256") != made_by.get("data_sha256"):
+        return None
+    rows = [json.loads(x) for x in (train / "data.jsonl").read_text().splitlines() if x.strip()]
+    texts = [r["instruction"] for r in rows if r["source"].split(" ", 1)[0] not in config.get("exclude_tasks", [])]
+    texts = texts[: config.get("max_samples") or None]
+    return training_words(texts + list(vocab) + list(NEGATIVE_INSTRUCTIONS))
+
+
 def ship_checkpoint(src: str | Path, dst: str | Path | None = None) -> dict:
     """Copy the trained checkpoint ``src`` to ``dst`` (default: the package's
     :data:`~hiwe.perception.lite.pointer.SHIPPED`), recording in its ``made_by`` the accuracy on
@@ -43,6 +64,11 @@ def ship_checkpoint(src: str | Path, dst: str | Path | None = None) -> dict:
     report = Path(src).parent / "report.json"
     if report.is_file():
         made_by["report"] = {k: v for k, v in json.loads(report.read_text()).items() if k != "made_by"}
+    if net.text.known is None:
+        words = dataset_words(made_by, net.vocab)
+        if words is not None:
+            net.text.known = words
+            made_by["words"] = f"recomputed at shipping from {made_by['data']}/train (sha256 {made_by['data_sha256']})"
     made_by["check"] = {**CHECK_SAMPLE, **check_accuracy(net)}
     save_checkpoint(dst, net, made_by=made_by)
     dst.with_suffix(".json").write_text(json.dumps(made_by, indent=2, default=str) + "\n")

@@ -287,7 +287,7 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
     import torch
     from tqdm import tqdm
 
-    from hiwe.perception.lite.model import LiteNetConfig, LitePointNet
+    from hiwe.perception.lite.model import LiteNetConfig, LitePointNet, training_words
     from hiwe.perception.lite.pointer import load_checkpoint, save_checkpoint
     from hiwe.perception.lite.samples import read_dataset, read_manifest
     from hiwe.perception.lite.sources import roborefit_sets, split_dirs
@@ -325,8 +325,8 @@ def train_pointer(cfg: TrainPointerConfig, *, command: str = "") -> dict:
     questions = [(it.instruction, tuple(it.names), it.task) for it in items if it.relevance]
     by_task = _names_by_task(questions)  # once, not per step
     torch.manual_seed(cfg.seed)
-    net = LitePointNet(vocab, LiteNetConfig(image_size=cfg.image_size, width=cfg.width, stride=cfg.stride,
-                                            text=cfg.text))
+    net = LitePointNet(vocab, LiteNetConfig(**{k: getattr(cfg, k) for k in ("image_size", "width", "stride", "text")}))
+    net.text.known = training_words([it.instruction for it in items] + vocab + list(NEGATIVE_INSTRUCTIONS))
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(s, cfg.steps) / cfg.steps)))
