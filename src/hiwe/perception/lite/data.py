@@ -252,7 +252,8 @@ def generate_pointing(tasks: Sequence[str] | None = None, *, split: str = "train
 
 
 #: The training appearances ``hiwe data pointing --look`` chooses from: ``plain`` (table and floor colours, light,
-#: camera jitter, noise: the shipped checkpoint's data v3) or ``textured`` (the same plus textures and clutter).
+#: camera jitter, noise: data v3) or ``textured`` (the same plus textures and clutter: the shipped checkpoint's
+#: data v4).
 TRAIN_LOOKS: dict[str, AppearanceConfig] = {"plain": TRAIN_APPEARANCE, "textured": TRAIN_TEXTURED_APPEARANCE}
 
 
