@@ -51,7 +51,10 @@ def test_words_never_trained_on_leave_the_hashed_text_out_of_training_mode():
     with torch.no_grad():
         a, b, c = enc(["the red block", "the red xyzzy block", "the red blocks"])
         assert torch.equal(a, b) and not torch.allclose(a, c)  # an unknown word adds nothing; a known change does
-        assert torch.equal(enc(["xyzzy"])[0], enc(["xyzzy"])[0])  # no known word, no sentence part: its own hash
+        alone = enc(["xyzzy"])
+        enc.known = None
+        assert torch.equal(alone, enc(["xyzzy"]))  # no known word, no sentence part: its own words, as before
+        enc.known = training_words(["the red block", "slide the block"])
     enc.train()
     with torch.no_grad():
         a, b = enc(["the red block", "the red xyzzy block"])
